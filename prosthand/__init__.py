@@ -1,0 +1,19 @@
+"""prosthand: dynamics and adaptive control of a five-fingered prosthetic hand, from one URDF.
+
+The hand of Chen, Naidu and Schoen (2011) is ``urdf/prosthand.urdf``; Pinocchio
+computes its dynamics, the paper's closed-form model is cross-checked against
+it, and the paper's adaptive controller runs on it. SI units and radians
+throughout the API; frames follow ROS REP-103.
+"""
+
+from .errors import (ChainError, ConfigError, InputError, OutputError, ProsthandError, SimulationError,
+                     URDFError, URDFWarning, WorkspaceError)
+from .model import Hand, default_urdf_path, load_hand
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Hand", "load_hand", "default_urdf_path",
+    "ProsthandError", "URDFError", "InputError", "WorkspaceError", "ChainError", "ConfigError",
+    "SimulationError", "OutputError", "URDFWarning",
+]

@@ -1,0 +1,326 @@
+"""The :class:`Hand`: a validated URDF in Pinocchio, with numpy dynamics queries.
+
+All quantities are SI (rad, m, s, kg, N m); vectors follow ``Hand.joint_names``,
+which is Pinocchio's joint order (depth first, children sorted by joint name:
+for the default hand index, little, middle, ring, thumb). ``Hand.digits`` maps
+each digit to its joint indices, so ``q[hand.digits["thumb"]]`` is always the
+thumb's. Queries never mutate the model; each Hand owns one ``pin.Data`` for its
+queries (make your own with ``hand.model.createData()`` for other threads).
+
+The dynamics are those of rigid bodies, ``M(q) a + C(q, v) v + g(q) = tau``;
+joint damping, friction and armature in the URDF are not part of them.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .._arrays import vector
+from ..errors import InputError, URDFError
+from .parameters import BodyConsistency, check_consistency
+from .urdf import URDFDescription, read_urdf
+
+__all__ = ["Hand", "load_hand", "default_urdf_path"]
+
+
+def default_urdf_path() -> Path:
+    """The embedded hand's URDF: ``prosthand/data/prosthand.urdf`` when installed,
+    the repository's ``urdf/prosthand.urdf`` in a source checkout."""
+    here = Path(__file__).resolve().parent.parent
+    for candidate in (here / "data" / "prosthand.urdf", here.parent / "urdf" / "prosthand.urdf"):
+        if candidate.is_file():
+            return candidate
+    raise URDFError(str(here / "data" / "prosthand.urdf"), "the embedded hand URDF is missing from the installation")
+
+
+def load_hand(path: str | os.PathLike[str] | None = None, *,
+              gravity: tuple[float, float, float] = (0.0, 0.0, -9.81),
+              lenient_inertia: bool = False) -> "Hand":
+    """Load and validate a fixed-base URDF of revolute and prismatic joints.
+
+    Args:
+        path: The URDF file; ``None`` for the embedded 14-DOF hand.
+        gravity: (3,) gravity in the root link's frame, m/s^2.
+        lenient_inertia: Accept, with a :class:`~prosthand.errors.URDFWarning`, link
+            inertias that break the triangle inequality (e.g. the Allegro hand's
+            fingertips). Indefinite inertias and masses <= 0 are always refused.
+
+    Returns:
+        The :class:`Hand`.
+
+    Raises:
+        URDFError: The file is unreadable or not a valid model (see :mod:`prosthand.model.urdf`).
+        InputError: `gravity` is not three finite numbers.
+    """
+    g = vector("gravity", gravity, 3)
+    description = read_urdf(default_urdf_path() if path is None else path, lenient_inertia=lenient_inertia)
+    try:
+        model = pin.buildModelFromXML(description.xml)
+    except (RuntimeError, ValueError) as exc:  # validated above, so this is unexpected
+        raise URDFError(description.path, f"Pinocchio refused the model ({exc})") from None
+    movable = sum(j.type in ("revolute", "prismatic") for j in description.joints.values())
+    if not (model.nq == model.nv == movable == model.njoints - 1):
+        raise URDFError(description.path, f"Pinocchio built nq={model.nq}, nv={model.nv} for {movable} "
+                        "movable joints; expected one coordinate per joint")
+    model.gravity = pin.Motion(g, np.zeros(3))
+    return Hand(model, description)
+
+
+_ANATOMICAL = ("thumb", "index", "middle", "ring", "little")
+
+
+def _digit_name(joint_names: list[str]) -> str:
+    prefix = os.path.commonprefix(joint_names).rstrip("_-.:/ ")
+    return prefix if prefix and len(joint_names) > 1 else joint_names[0]
+
+
+class Hand:
+    """A fixed-base hand (or any fixed-base tree) in Pinocchio.
+
+    Build it with :func:`load_hand`. Attributes:
+
+    * ``model`` (``pin.Model``): do not modify it; use :meth:`with_parameters`.
+    * ``description``: the validated URDF (:class:`~prosthand.model.urdf.URDFDescription`).
+    * ``joint_names`` (list of nq str), ``nq``, ``nv``.
+    * ``body_names`` (list of nv str): the link moved by each joint.
+    * ``digits``: digit name to the tuple of its joint indices (into q), root to tip.
+    * ``fingertip_frames``: digit name to the name of its distal frame.
+    * ``lower``, ``upper`` (nq,): position limits (rad or m); ``effort`` (N m or N),
+      ``velocity`` (rad/s or m/s).
+    """
+
+    def __init__(self, model: pin.Model, description: URDFDescription) -> None:
+        self.model = model
+        self.description = description
+        self._data = model.createData()
+        self.nq, self.nv = model.nq, model.nv
+        self.joint_names: list[str] = [model.names[i] for i in range(1, model.njoints)]
+        self.body_names: list[str] = [description.joints[n].child for n in self.joint_names]
+        joints = [description.joints[n] for n in self.joint_names]
+        self.lower = np.array([j.lower for j in joints])
+        self.upper = np.array([j.upper for j in joints])
+        self.effort = np.array([j.effort for j in joints])
+        self.velocity = np.array([j.velocity for j in joints])
+        self.joint_types = [j.type for j in joints]
+        groups = [[i for i in range(start, model.njoints) if self._descends(i, start)]
+                  for start in range(1, model.njoints) if model.parents[start] == 0]
+        names = [_digit_name([model.names[i] for i in members]) for members in groups]
+        if len(set(names)) < len(names):  # no distinctive prefixes: name digits by their first joint
+            names = [model.names[members[0]] for members in groups]
+        if set(names) <= set(_ANATOMICAL):  # show a human hand's digits thumb first
+            order = sorted(range(len(names)), key=lambda k: _ANATOMICAL.index(names[k]))
+            names, groups = [names[k] for k in order], [groups[k] for k in order]
+        self.digits: dict[str, tuple[int, ...]] = {
+            name: tuple(model.joints[i].idx_q for i in members) for name, members in zip(names, groups)}
+        self.fingertip_frames: dict[str, str] = {
+            name: self._distal_frame(members[-1]) for name, members in zip(names, groups)}
+        # The Slotine-Li regressor takes two regressor calls on copies of the model
+        # whose gravity is scaled by +2 and -2 (see slotine_li_regressor).
+        self._model_2g, self._model_m2g = pin.Model(model), pin.Model(model)
+        self._model_2g.gravity = pin.Motion(2.0 * model.gravity.linear, np.zeros(3))
+        self._model_m2g.gravity = pin.Motion(-2.0 * model.gravity.linear, np.zeros(3))
+        self._data_2g, self._data_m2g = self._model_2g.createData(), self._model_m2g.createData()
+        self._digit_hands: dict[str, Hand] = {}
+
+    # structure ----------------------------------------------------------------------------------
+    def _descends(self, joint: int, ancestor: int) -> bool:
+        while joint > ancestor:
+            joint = self.model.parents[joint]
+        return joint == ancestor
+
+    def _distal_frame(self, joint: int) -> str:
+        """The frame on `joint`'s body farthest from the joint axis origin (the fingertip)."""
+        best, best_dist = self.model.names[joint], -1.0
+        for frame in self.model.frames:
+            if frame.parentJoint == joint and frame.type == pin.FrameType.BODY:
+                dist = float(np.linalg.norm(frame.placement.translation))
+                if dist > best_dist + 1e-15:
+                    best, best_dist = frame.name, dist
+        return best
+
+    @property
+    def gravity_vector(self) -> np.ndarray:
+        """(3,) gravity in the root frame, m/s^2."""
+        return np.array(self.model.gravity.linear)
+
+    @property
+    def urdf_path(self) -> str:
+        """The URDF file this hand was read from."""
+        return self.description.path
+
+    def digit_of_joint(self, index: int) -> str:
+        """The name of the digit that joint `index` (into q) belongs to."""
+        for name, idx in self.digits.items():
+            if index in idx:
+                return name
+        raise InputError("index", f"{index} is not a joint index (0..{self.nq - 1})", index)
+
+    def link_lengths(self) -> dict[str, float]:
+        """Body name to the distance from its joint to the next joint (or its fingertip frame), m."""
+        out = {}
+        for i in range(1, self.model.njoints):
+            kids = [k for k in range(i + 1, self.model.njoints) if self.model.parents[k] == i]
+            if kids:
+                t = self.model.jointPlacements[kids[0]].translation
+            else:
+                t = self.model.frames[self.model.getFrameId(self._distal_frame(i))].placement.translation
+            out[self.body_names[i - 1]] = float(np.linalg.norm(t))
+        return out
+
+    # configurations -------------------------------------------------------------------------------
+    def neutral(self) -> np.ndarray:
+        """(nq,) zero configuration."""
+        return pin.neutral(self.model)
+
+    def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
+        """(nq,) uniform draw inside the limits (a joint with lower == upper stays there)."""
+        return rng.uniform(self.lower, self.upper)
+
+    # dynamics -------------------------------------------------------------------------------------
+    def mass_matrix(self, q) -> np.ndarray:
+        """Joint-space inertia matrix M(q), (nv, nv), symmetric positive definite, kg m^2."""
+        q = vector("q", q, self.nq)
+        m = pin.crba(self.model, self._data, q)
+        return np.triu(m) + np.triu(m, 1).T
+
+    def coriolis_matrix(self, q, v) -> np.ndarray:
+        """Christoffel Coriolis matrix C(q, v), (nv, nv), N m s/rad: Mdot - 2C is skew-symmetric."""
+        q, v = vector("q", q, self.nq), vector("v", v, self.nv)
+        return pin.computeCoriolisMatrix(self.model, self._data, q, v).copy()
+
+    def gravity(self, q) -> np.ndarray:
+        """Generalised gravity g(q), (nv,), N m."""
+        return pin.computeGeneralizedGravity(self.model, self._data, vector("q", q, self.nq)).copy()
+
+    def nonlinear_effects(self, q, v) -> np.ndarray:
+        """C(q, v) v + g(q), (nv,), N m."""
+        q, v = vector("q", q, self.nq), vector("v", v, self.nv)
+        return pin.nonLinearEffects(self.model, self._data, q, v).copy()
+
+    def inverse_dynamics(self, q, v, a) -> np.ndarray:
+        """tau = M(q) a + C(q, v) v + g(q), (nv,), N m, by RNEA."""
+        q, v, a = vector("q", q, self.nq), vector("v", v, self.nv), vector("a", a, self.nv)
+        return pin.rnea(self.model, self._data, q, v, a).copy()
+
+    def forward_dynamics(self, q, v, tau) -> np.ndarray:
+        """Joint acceleration a = M(q)^-1 (tau - C(q, v) v - g(q)), (nv,), rad/s^2, by ABA."""
+        q, v, tau = vector("q", q, self.nq), vector("v", v, self.nv), vector("tau", tau, self.nv)
+        return pin.aba(self.model, self._data, q, v, tau).copy()
+
+    def kinetic_energy(self, q, v) -> float:
+        """Kinetic energy 1/2 v^T M(q) v, J."""
+        q, v = vector("q", q, self.nq), vector("v", v, self.nv)
+        return float(pin.computeKineticEnergy(self.model, self._data, q, v))
+
+    def potential_energy(self, q) -> float:
+        """Gravitational potential energy, J (zero at the root frame's origin height)."""
+        return float(pin.computePotentialEnergy(self.model, self._data, vector("q", q, self.nq)))
+
+    # parameters -----------------------------------------------------------------------------------
+    @property
+    def n_parameters(self) -> int:
+        """Length of the standard parameter vector, 10 nv."""
+        return 10 * self.nv
+
+    def parameters(self) -> np.ndarray:
+        """(10 nv,) standard inertial parameters, layout in :mod:`prosthand.model.parameters`."""
+        return np.concatenate([self.model.inertias[i].toDynamicParameters()
+                               for i in range(1, self.model.njoints)])
+
+    def regressor(self, q, v, a) -> np.ndarray:
+        """Joint torque regressor Y(q, v, a), (nv, 10 nv): ``Y @ parameters() == inverse_dynamics(q, v, a)``."""
+        q, v, a = vector("q", q, self.nq), vector("v", v, self.nv), vector("a", a, self.nv)
+        return pin.computeJointTorqueRegressor(self.model, self._data, q, v, a).copy()
+
+    def slotine_li_regressor(self, q, v, vr, ar) -> np.ndarray:
+        """Slotine-Li regressor, (nv, 10 nv): ``Y @ parameters() == M(q) ar + C(q, v) vr + g(q)``.
+
+        With the Christoffel C, C(q, v) w is symmetric bilinear in (v, w), so with
+        h(v, w) = C(q, v) w the plain regressor Y(q, v, a; g) = Y_M a + Y_h(v, v) + Y_g
+        gives, exactly (to round-off)::
+
+            Y_SL = 1/4 [ Y(q, v + vr, 2 ar; 2 g) - Y(q, v - vr, -2 ar; -2 g) ],
+
+        two regressor calls on private copies of the model with gravity scaled.
+        """
+        q, v = vector("q", q, self.nq), vector("v", v, self.nv)
+        vr, ar = vector("vr", vr, self.nv), vector("ar", ar, self.nv)
+        return self._slotine_li(q, v, vr, ar)
+
+    def _slotine_li(self, q: np.ndarray, v: np.ndarray, vr: np.ndarray, ar: np.ndarray) -> np.ndarray:
+        """:meth:`slotine_li_regressor` without the argument checks (for inner loops)."""
+        y = pin.computeJointTorqueRegressor(self._model_2g, self._data_2g, q, v + vr, 2.0 * ar)
+        y_minus = pin.computeJointTorqueRegressor(self._model_m2g, self._data_m2g, q, v - vr, -2.0 * ar)
+        return 0.25 * (y - y_minus)
+
+    def check_parameters(self, pi) -> list[BodyConsistency]:
+        """Physical consistency of a (10 nv,) parameter vector, one entry per body (pseudo-inertia test)."""
+        return check_consistency(vector("pi", pi, self.n_parameters), self.body_names)
+
+    def with_parameters(self, pi, *, check: bool = True) -> "Hand":
+        """A new Hand whose bodies carry the (10 nv,) parameters `pi` (same kinematics and gravity).
+
+        Args:
+            pi: Standard parameters (layout in :mod:`prosthand.model.parameters`).
+            check: Refuse physically inconsistent bodies (the mass matrix could be singular).
+
+        Raises:
+            InputError: Wrong shape, non-finite entry, or (with `check`) an inconsistent body.
+        """
+        pi = vector("pi", pi, self.n_parameters)
+        if check:
+            bad = [b for b in check_consistency(pi, self.body_names) if not b.consistent]
+            if bad:
+                raise InputError("pi", f"body '{bad[0].body}' is not physically consistent (pseudo-inertia "
+                                 f"eigenvalue {bad[0].min_eigenvalue:.3g}); expected positive definite", pi)
+        model = pin.Model(self.model)
+        for i in range(1, model.njoints):
+            model.inertias[i] = pin.Inertia.FromDynamicParameters(pi[10 * (i - 1):10 * i])
+        return Hand(model, self.description)
+
+    # kinematics -----------------------------------------------------------------------------------
+    def frame_position(self, q, frame: str) -> np.ndarray:
+        """(3,) position of `frame` in the root frame at `q`, m."""
+        q = vector("q", q, self.nq)
+        if not self.model.existFrame(frame):
+            raise InputError("frame", f"'{frame}' is not a frame of {self.urdf_path}; fingertips: "
+                             f"{sorted(self.fingertip_frames.values())}", frame)
+        fid = self.model.getFrameId(frame)
+        pin.forwardKinematics(self.model, self._data, q)
+        return pin.updateFramePlacement(self.model, self._data, fid).translation.copy()
+
+    def fingertip_positions(self, q) -> dict[str, np.ndarray]:
+        """Digit name to its fingertip position (3,) in the root frame at `q`, m."""
+        q = vector("q", q, self.nq)
+        pin.framesForwardKinematics(self.model, self._data, q)
+        return {d: self._data.oMf[self.model.getFrameId(f)].translation.copy()
+                for d, f in self.fingertip_frames.items()}
+
+    # sub-models ----------------------------------------------------------------------------------
+    def digit(self, name: str) -> "Hand":
+        """The Hand of one digit alone (the other joints locked at zero), for per-digit queries."""
+        if name not in self.digits:
+            raise InputError("digit", f"'{name}' is not a digit; expected one of {list(self.digits)}", name)
+        if name not in self._digit_hands:
+            keep = {i + 1 for i in self.digits[name]}
+            lock = [i for i in range(1, self.model.njoints) if i not in keep]
+            reduced = pin.buildReducedModel(self.model, lock, np.clip(self.neutral(), self.lower, self.upper))
+            reduced.gravity = self.model.gravity
+            self._digit_hands[name] = Hand(reduced, self.description)
+        return self._digit_hands[name]
+
+    def __repr__(self) -> str:
+        digits = ", ".join(f"{d}: {len(j)}" for d, j in self.digits.items())
+        return f"Hand({self.urdf_path!r}, nq={self.nq}, digits={{{digits}}})"
+
+    def limit_text(self, index: int) -> str:
+        """Joint `index`'s limits for people: degrees for revolute joints, metres for prismatic."""
+        lo, hi = self.lower[index], self.upper[index]
+        if self.joint_types[index] == "revolute":
+            return f"[{math.degrees(lo):.1f}, {math.degrees(hi):.1f}] deg"
+        return f"[{lo:.4g}, {hi:.4g}] m"
