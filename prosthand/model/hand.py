@@ -250,9 +250,9 @@ class Hand:
         """
         q, v = vector("q", q, self.nq), vector("v", v, self.nv)
         vr, ar = vector("vr", vr, self.nv), vector("ar", ar, self.nv)
-        return self._slotine_li(q, v, vr, ar)
+        return self.slotine_li_unchecked(q, v, vr, ar)
 
-    def _slotine_li(self, q: np.ndarray, v: np.ndarray, vr: np.ndarray, ar: np.ndarray) -> np.ndarray:
+    def slotine_li_unchecked(self, q: np.ndarray, v: np.ndarray, vr: np.ndarray, ar: np.ndarray) -> np.ndarray:
         """:meth:`slotine_li_regressor` without the argument checks (for inner loops)."""
         y = pin.computeJointTorqueRegressor(self._model_2g, self._data_2g, q, v + vr, 2.0 * ar)
         y_minus = pin.computeJointTorqueRegressor(self._model_m2g, self._data_m2g, q, v - vr, -2.0 * ar)
