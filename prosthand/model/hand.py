@@ -22,7 +22,7 @@ import pinocchio as pin
 
 from .._arrays import vector
 from ..errors import InputError, URDFError
-from .parameters import BodyConsistency, check_consistency
+from .parameters import PARAMETER_NAMES, BodyConsistency, check_consistency
 from .urdf import URDFDescription, read_urdf
 
 __all__ = ["Hand", "load_hand", "default_urdf_path"]
@@ -61,7 +61,7 @@ def load_hand(path: str | os.PathLike[str] | None = None, *,
     description = read_urdf(default_urdf_path() if path is None else path, lenient_inertia=lenient_inertia)
     try:
         model = pin.buildModelFromXML(description.xml)
-    except (RuntimeError, ValueError) as exc:  # validated above, so this is unexpected
+    except Exception as exc:  # validated and rewritten above, so any refusal here is a prosthand bug
         raise URDFError(description.path, f"Pinocchio refused the model ({exc})") from None
     movable = sum(j.type in ("revolute", "prismatic") for j in description.joints.values())
     if not (model.nq == model.nv == movable == model.njoints - 1):
@@ -120,11 +120,11 @@ class Hand:
         self.fingertip_frames: dict[str, str] = {
             name: self._distal_frame(members[-1]) for name, members in zip(names, groups)}
         # The Slotine-Li regressor takes two regressor calls on copies of the model
-        # whose gravity is scaled by +2 and -2 (see slotine_li_regressor).
-        self._model_2g, self._model_m2g = pin.Model(model), pin.Model(model)
-        self._model_2g.gravity = pin.Motion(2.0 * model.gravity.linear, np.zeros(3))
-        self._model_m2g.gravity = pin.Motion(-2.0 * model.gravity.linear, np.zeros(3))
-        self._data_2g, self._data_m2g = self._model_2g.createData(), self._model_m2g.createData()
+        # whose gravity is scaled by +1/2 and -1/2 (see slotine_li_regressor).
+        self._model_up, self._model_down = pin.Model(model), pin.Model(model)
+        self._model_up.gravity = pin.Motion(0.5 * model.gravity.linear, np.zeros(3))
+        self._model_down.gravity = pin.Motion(-0.5 * model.gravity.linear, np.zeros(3))
+        self._data_up, self._data_down = self._model_up.createData(), self._model_down.createData()
         self._digit_hands: dict[str, Hand] = {}
 
     # structure ----------------------------------------------------------------------------------
@@ -227,6 +227,10 @@ class Hand:
         """Length of the standard parameter vector, 10 nv."""
         return 10 * self.nv
 
+    def parameter_names(self) -> list[str]:
+        """Names of the (10 nv,) standard parameters, e.g. ``"index_proximal.mcx"``."""
+        return [f"{body}.{p}" for body in self.body_names for p in PARAMETER_NAMES]
+
     def parameters(self) -> np.ndarray:
         """(10 nv,) standard inertial parameters, layout in :mod:`prosthand.model.parameters`."""
         return np.concatenate([self.model.inertias[i].toDynamicParameters()
@@ -242,11 +246,11 @@ class Hand:
 
         With the Christoffel C, C(q, v) w is symmetric bilinear in (v, w), so with
         h(v, w) = C(q, v) w the plain regressor Y(q, v, a; g) = Y_M a + Y_h(v, v) + Y_g
-        gives, exactly (to round-off)::
+        is quadratic in v and linear in (a, g), and, exactly (to round-off)::
 
-            Y_SL = 1/4 [ Y(q, v + vr, 2 ar; 2 g) - Y(q, v - vr, -2 ar; -2 g) ],
+            Y_SL = Y(q, (v + vr)/2, ar/2; g/2) - Y(q, (v - vr)/2, -ar/2; -g/2),
 
-        two regressor calls on private copies of the model with gravity scaled.
+        two regressor calls on private copies of the model with gravity scaled by +-1/2.
         """
         q, v = vector("q", q, self.nq), vector("v", v, self.nv)
         vr, ar = vector("vr", vr, self.nv), vector("ar", ar, self.nv)
@@ -254,9 +258,9 @@ class Hand:
 
     def slotine_li_unchecked(self, q: np.ndarray, v: np.ndarray, vr: np.ndarray, ar: np.ndarray) -> np.ndarray:
         """:meth:`slotine_li_regressor` without the argument checks (for inner loops)."""
-        y = pin.computeJointTorqueRegressor(self._model_2g, self._data_2g, q, v + vr, 2.0 * ar)
-        y_minus = pin.computeJointTorqueRegressor(self._model_m2g, self._data_m2g, q, v - vr, -2.0 * ar)
-        return 0.25 * (y - y_minus)
+        half_ar = 0.5 * ar
+        y = pin.computeJointTorqueRegressor(self._model_up, self._data_up, q, 0.5 * (v + vr), half_ar)
+        return y - pin.computeJointTorqueRegressor(self._model_down, self._data_down, q, 0.5 * (v - vr), -half_ar)
 
     def check_parameters(self, pi) -> list[BodyConsistency]:
         """Physical consistency of a (10 nv,) parameter vector, one entry per body (pseudo-inertia test)."""

@@ -1,0 +1,101 @@
+"""The paper's adaptive law, eqs. 34-39, on any parameterisation of the dynamics.
+
+With e = qd - q, r = e_dot + Lambda e, qr_dot = qd_dot + Lambda e and
+qr_ddot = qd_ddot + Lambda e_dot (eqs. 34-35), the law is
+
+    tau      = Y(q, q_dot, qr_dot, qr_ddot) pi_hat + K_D r          (eq. 38)
+    pi_hat'  = Gamma^-1 Y^T r                                       (eq. 39, sign restored)
+
+where Y pi = M(q) qr_ddot + C(q, q_dot) qr_dot + g(q) is the Slotine-Li regressor
+of the backend it is given: ``Hand`` (Pinocchio, 10 standard parameters per body)
+or ``ClosedFormHand`` (the closed-form base parameters). With the Christoffel C,
+V = 1/2 r^T M r + 1/2 pi_tilde^T Gamma pi_tilde has V_dot = -r^T K_D r <= 0.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from .._arrays import vector
+from .base import Controller, Gains, LinearPart, digit_groups, torque_jacobians, tracking_errors
+
+__all__ = ["AdaptiveController", "RegressorDynamics"]
+
+
+class RegressorDynamics(Protocol):
+    """What the adaptive law needs of a dynamics backend (``Hand`` and ``ClosedFormHand`` have it)."""
+
+    nv: int
+    digits: dict[str, tuple[int, ...]]
+
+    @property
+    def n_parameters(self) -> int: ...
+
+    def parameters(self) -> np.ndarray: ...
+
+    def parameter_names(self) -> list[str]: ...
+
+    def slotine_li_unchecked(self, q: np.ndarray, v: np.ndarray, vr: np.ndarray,
+                             ar: np.ndarray) -> np.ndarray: ...
+
+
+class AdaptiveController(Controller):
+    """Adaptive tracking control (eqs. 34-39); the internal state is the estimate pi_hat.
+
+    Args:
+        dynamics: The model whose regressor the law uses. Only its structure is
+            used: its own parameter values are never read (pi_hat starts at `pi0`).
+        gains: :class:`Gains` (Lambda, K_D per joint; Gamma^-1 per parameter).
+        pi0: (n_parameters,) initial estimate, default zeros (the paper's premise).
+    """
+
+    name = "adaptive"
+
+    def __init__(self, dynamics: RegressorDynamics, gains: Gains, pi0=None) -> None:
+        self.dynamics = dynamics
+        self.nv = dynamics.nv
+        self.gains = gains
+        n = dynamics.n_parameters
+        self.pi0 = np.zeros(n) if pi0 is None else vector("pi0", pi0, n)
+        if gains.Gamma_inv.shape != (n,):
+            raise ValueError(f"gains.Gamma_inv has {gains.Gamma_inv.size} entries for {n} parameters")
+        self.state_names = dynamics.parameter_names()
+        self._Lambda, self._KD, self._Gamma_inv = gains.Lambda, gains.KD, gains.Gamma_inv
+        self._regressor = dynamics.slotine_li_unchecked
+        self._groups = digit_groups(dynamics.digits, self.nv)
+
+    def initial_state(self) -> np.ndarray:
+        return self.pi0.copy()
+
+    def output(self, q, v, qd, qd_dot, qd_ddot, state):
+        _, _, r, qr_dot, qr_ddot = tracking_errors(q, v, qd, qd_dot, qd_ddot, self._Lambda)
+        y = self._regressor(q, v, qr_dot, qr_ddot)
+        return y @ state + self._KD * r, self._Gamma_inv * (r @ y)
+
+    def linearize(self, q, v, qd, qd_dot, qd_ddot, state, *, torque_jacobian=True):
+        """Also the law's linear part, for the integrator's implicit stages.
+
+        d tau/d(q, v) by digit-parallel finite differences: the estimate makes the
+        loop stiffer than K_D alone, because tau contains M_hat(q) qr_ddot with
+        qr_ddot = qd_ddot + Lambda (qd_dot - q_dot), a velocity feedback Lambda M_hat
+        whose estimated inertia M_hat can be hundreds of times the true one (the
+        inertial parameters are poorly excited). d tau/d s = Y exactly; with Y frozen,
+        s_dot ~ -Gamma^-1 Y^T (q_dot + Lambda q): the adaptation loop, whose rate
+        Gamma^-1 |Y|^2 / K_D reaches thousands of 1/s while the errors are large.
+        """
+        _, _, r, qr_dot, qr_ddot = tracking_errors(q, v, qd, qd_dot, qd_ddot, self._Lambda)
+        y = self._regressor(q, v, qr_dot, qr_ddot)
+        tau = y @ state + self._KD * r
+
+        def torque(q_, v_):
+            _, _, r_, qr_dot_, qr_ddot_ = tracking_errors(q_, v_, qd, qd_dot, qd_ddot, self._Lambda)
+            return self._regressor(q_, v_, qr_dot_, qr_ddot_) @ state + self._KD * r_
+
+        Tq, Tv = torque_jacobians(torque, q, v, tau, self._groups) if torque_jacobian else (None, None)
+        gy_t = self._Gamma_inv[:, None] * y.T
+        return tau, gy_t @ r, LinearPart(Tq=Tq, Tv=Tv, Ts=y, Sq=-gy_t * self._Lambda, Sv=-gy_t)
+
+    def feedback_gains(self):
+        return np.diag(self._KD * self._Lambda), np.diag(self._KD)

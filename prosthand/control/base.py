@@ -1,0 +1,179 @@
+"""The controller interface: measured state and reference in, torque out.
+
+A controller is a pure function of the measured state, the reference and its own
+internal state (the parameter estimate of the adaptive law; empty for the
+others). The simulator owns and integrates the internal state, so continuous-time
+control (the default, as in the paper) and sampled control share one law:
+
+    tau, state_dot = controller.output(q, v, qd, qd_dot, qd_ddot, state)
+
+Controllers see only what a real controller would: measurements, the plan, and
+the model they were built with. They never import the simulator.
+
+``feedback_gains()`` returns the law's linear feedback ``tau = -Kq q - Kv v + ...``
+(the sampled-control stability check uses it), and ``linearize()`` the torque and
+state derivative with their dominant linear dependence on (q, v, state), a
+:class:`LinearPart`: the simulator's IMEX integrator treats exactly this part
+implicitly, because it is what makes the closed loop stiff.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._arrays import vector
+from ..errors import ConfigError
+
+__all__ = ["Controller", "Gains", "LinearPart", "tracking_errors", "digit_groups", "torque_jacobians"]
+
+
+def _positive(key: str, value, n: int) -> np.ndarray:
+    """A scalar or (n,) sequence of positive numbers as an (n,) array."""
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 0:
+        a = np.full(n, float(a))
+    if a.shape != (n,):
+        raise ConfigError(key, f"expected a number or {n} numbers, got shape {a.shape}", value)
+    if not np.all(np.isfinite(a)) or np.any(a <= 0):
+        raise ConfigError(key, f"expected positive finite numbers, got {a.tolist()}", value)
+    return a
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Gains of the adaptive law, eqs. 34-39 (REFERENCE.md defaults).
+
+    Attributes:
+        Lambda: (nv,) diagonal of Lambda, 1/s (filtered error r = e_dot + Lambda e).
+        KD: (nv,) diagonal of K_D, N m s/rad.
+        Gamma_inv: (n_parameters,) diagonal of Gamma^-1, the adaptation rate in
+            dpi_hat/dt = Gamma^-1 Y^T r (units: parameter unit squared per N m rad).
+
+    Use :meth:`create` to broadcast scalars and check values.
+    """
+
+    Lambda: np.ndarray
+    KD: np.ndarray
+    Gamma_inv: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @classmethod
+    def create(cls, nv: int, n_parameters: int, *, Lambda=10.0, KD=0.01, Gamma_inv=3e-3) -> "Gains":
+        """Gains from scalars or per-joint / per-parameter sequences (checked positive)."""
+        gamma = _positive("gains.Gamma_inv", Gamma_inv, n_parameters) if n_parameters else np.zeros(0)
+        return cls(_positive("gains.Lambda", Lambda, nv), _positive("gains.KD", KD, nv), gamma)
+
+
+def tracking_errors(q, v, qd, qd_dot, qd_ddot, Lambda):
+    """Tracking error e = qd - q, its rate, filtered error r = e_dot + Lambda e, and the
+    reference velocity and acceleration qr_dot = qd_dot + Lambda e, qr_ddot = qd_ddot + Lambda e_dot.
+
+    All arrays (nv,); rad, rad/s, rad/s^2.
+    """
+    e = qd - q
+    e_dot = qd_dot - v
+    return e, e_dot, e_dot + Lambda * e, qd_dot + Lambda * e, qd_ddot + Lambda * e_dot
+
+
+@dataclass(frozen=True)
+class LinearPart:
+    """The stiff, linear part of a law at one state: tau ~ Tq q + Tv v + Ts s,  s_dot ~ Sq q + Sv v.
+
+    Attributes:
+        Tq, Tv: (nv, nv), N m/rad and N m s/rad. Ts: (nv, ns). Sq, Sv: (ns, nv).
+    """
+
+    Tq: np.ndarray | None
+    Tv: np.ndarray | None
+    Ts: np.ndarray
+    Sq: np.ndarray
+    Sv: np.ndarray
+
+
+def digit_groups(digits: dict[str, tuple[int, ...]], nv: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Column groups for digit-parallel finite differences of a law decoupled across digits.
+
+    Group j holds the j-th joint of every digit: perturbing them together and
+    reading each digit's own rows gives column j of every digit's block at once
+    (a fixed-base tree's digits are dynamically decoupled, and prosthand's laws
+    have diagonal gains and per-digit regressors). Returns (columns, mask) pairs,
+    mask (nv, nv) with mask[i, k] = 1 where joint k is in the group and in i's digit.
+    """
+    digit_of = np.empty(nv, dtype=int)
+    for d, idx in enumerate(digits.values()):
+        digit_of[list(idx)] = d
+    groups = []
+    for j in range(max(len(idx) for idx in digits.values())):
+        cols = np.array([idx[j] for idx in digits.values() if len(idx) > j])
+        mask = np.zeros((nv, nv))
+        for k in cols:
+            mask[digit_of == digit_of[k], k] = 1.0
+        groups.append((cols, mask))
+    return groups
+
+
+def torque_jacobians(torque, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
+                     groups: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+    """(d tau/d q, d tau/d v), each (nv, nv), by digit-parallel forward differences of ``torque(q, v)``."""
+    jq, jv = np.zeros((q.size, q.size)), np.zeros((q.size, q.size))
+    for cols, mask in groups:
+        eps_q = 1e-7 * np.maximum(1.0, np.abs(q[cols]))
+        eps_v = 1e-7 * np.maximum(1.0, np.abs(v[cols]))
+        dq, dv = np.zeros_like(q), np.zeros_like(v)
+        dq[cols], dv[cols] = eps_q, eps_v
+        step_q, step_v = np.ones_like(q), np.ones_like(v)
+        step_q[cols], step_v[cols] = eps_q, eps_v
+        jq += mask * ((torque(q + dq, v) - tau)[:, None] / step_q[None, :])
+        jv += mask * ((torque(q, v + dv) - tau)[:, None] / step_v[None, :])
+    return jq, jv
+
+
+class Controller(ABC):
+    """A joint-torque control law (see the module docstring).
+
+    Attributes:
+        name: Short name used in results ("adaptive", "computed-torque", "pd").
+        nv: Number of joints.
+        state_names: Names of the internal state's entries (empty when stateless).
+    """
+
+    name: str = "controller"
+    nv: int
+    state_names: list[str]
+
+    def initial_state(self) -> np.ndarray:
+        """The internal state at t0 (empty for stateless laws)."""
+        return np.zeros(0)
+
+    @abstractmethod
+    def output(self, q: np.ndarray, v: np.ndarray, qd: np.ndarray, qd_dot: np.ndarray,
+               qd_ddot: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Torque (nv,) N m and internal-state derivative for measured ``q`` (rad), ``v`` (rad/s)
+        and reference ``qd, qd_dot, qd_ddot`` (rad, rad/s, rad/s^2). No argument checks (hot path)."""
+
+    @abstractmethod
+    def feedback_gains(self) -> tuple[np.ndarray, np.ndarray]:
+        """(Kq, Kv), each (nv, nv): the law's linear feedback tau = -Kq q - Kv v + (rest)."""
+
+    def linearize(self, q: np.ndarray, v: np.ndarray, qd: np.ndarray, qd_dot: np.ndarray,
+                  qd_ddot: np.ndarray, state: np.ndarray, *,
+                  torque_jacobian: bool = True) -> tuple[np.ndarray, np.ndarray, LinearPart]:
+        """:meth:`output` and the law's :class:`LinearPart` at this state (default: the feedback gains).
+
+        With ``torque_jacobian=False`` the part's Tq and Tv may be ``None`` (the caller
+        keeps its previous ones: they are the costly part)."""
+        tau, s_dot = self.output(q, v, qd, qd_dot, qd_ddot, state)
+        Kq, Kv = self.feedback_gains()
+        ns = state.size
+        return tau, s_dot, LinearPart(-Kq, -Kv, np.zeros((self.nv, ns)), np.zeros((ns, self.nv)),
+                                      np.zeros((ns, self.nv)))
+
+    def __call__(self, q, v, qd, qd_dot, qd_ddot, state=None) -> np.ndarray:
+        """Checked single evaluation: the torque (nv,) N m."""
+        n = self.nv
+        args = [vector(name, x, n) for name, x in
+                (("q", q), ("v", v), ("qd", qd), ("qd_dot", qd_dot), ("qd_ddot", qd_ddot))]
+        state = self.initial_state() if state is None else vector("state", state, len(self.state_names))
+        return self.output(*args, state)[0]

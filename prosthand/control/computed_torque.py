@@ -1,0 +1,53 @@
+"""Computed torque (feedback linearisation, eq. 31) with known parameters: the ideal baseline.
+
+    tau = M(q) (qd_ddot + u) + N(q, q_dot),   u = Kv e_dot + Kp e,
+
+so that the error obeys e_ddot + Kv e_dot + Kp e = 0 exactly when the model is
+the plant (eqs. 30-33, with the signs the extraction lost restored). With
+Kp = Lambda^2 and Kv = 2 Lambda both error poles sit at -Lambda, the same
+bandwidth as the adaptive law's filtered error. One RNEA call per evaluation.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from .base import Controller, _positive
+
+__all__ = ["ComputedTorqueController"]
+
+
+class InverseDynamics(Protocol):
+    nv: int
+
+    def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray: ...
+
+
+class ComputedTorqueController(Controller):
+    """tau = M (qd_ddot + Kv e_dot + Kp e) + C q_dot + g, with the given (known) model.
+
+    Args:
+        dynamics: The model believed to be the plant (e.g. the true ``Hand``).
+        Lambda: (nv,) or scalar, 1/s: Kp = Lambda^2, Kv = 2 Lambda unless given.
+        Kp: (nv,) or scalar, 1/s^2. Kv: (nv,) or scalar, 1/s.
+    """
+
+    name = "computed-torque"
+
+    def __init__(self, dynamics: InverseDynamics, *, Lambda=10.0, Kp=None, Kv=None) -> None:
+        self.dynamics = dynamics
+        self.nv = dynamics.nv
+        lam = _positive("gains.Lambda", Lambda, self.nv)
+        self.Kp = lam**2 if Kp is None else _positive("gains.Kp", Kp, self.nv)
+        self.Kv = 2.0 * lam if Kv is None else _positive("gains.Kv", Kv, self.nv)
+        self.state_names = []
+
+    def output(self, q, v, qd, qd_dot, qd_ddot, state):
+        a = qd_ddot + self.Kv * (qd_dot - v) + self.Kp * (qd - q)
+        return self.dynamics.inverse_dynamics(q, v, a), state
+
+    def feedback_gains(self):
+        # The closed loop is linear with poles at -Lambda (not stiff): nothing to treat implicitly.
+        return np.zeros((self.nv, self.nv)), np.zeros((self.nv, self.nv))

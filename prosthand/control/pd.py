@@ -1,0 +1,40 @@
+"""PD control without a model: the naive baseline.
+
+    tau = Kp e + Kd e_dot
+
+Defaults Kp = K_D Lambda and Kd = K_D: exactly the adaptive law's feedback
+K_D r with the model term Y pi_hat removed, so the comparison isolates what
+the model (and its adaptation) buys. Gravity is not compensated.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Controller, _positive
+
+__all__ = ["PDController"]
+
+
+class PDController(Controller):
+    """tau = Kp (qd - q) + Kd (qd_dot - q_dot).
+
+    Args:
+        nv: Number of joints.
+        Kp: (nv,) or scalar, N m/rad (default 0.1 = K_D Lambda of REFERENCE.md).
+        Kd: (nv,) or scalar, N m s/rad (default 0.01 = K_D).
+    """
+
+    name = "pd"
+
+    def __init__(self, nv: int, *, Kp=0.1, Kd=0.01) -> None:
+        self.nv = nv
+        self.Kp = _positive("gains.Kp", Kp, nv)
+        self.Kd = _positive("gains.Kd", Kd, nv)
+        self.state_names = []
+
+    def output(self, q, v, qd, qd_dot, qd_ddot, state):
+        return self.Kp * (qd - q) + self.Kd * (qd_dot - v), state
+
+    def feedback_gains(self):
+        return np.diag(self.Kp), np.diag(self.Kd)

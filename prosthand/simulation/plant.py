@@ -1,0 +1,120 @@
+"""The plant: Pinocchio forward dynamics with the true (optionally perturbed) parameters.
+
+The controller never sees the plant's parameters: the simulator hands it only
+measurements. Perturbations scale each body's mass and rotational inertia about
+its centre of mass (the centre of mass stays where the URDF puts it), per body or
+per digit, and the plant can add a disturbance torque tau_dis(t), measurement
+noise and torque limits (actuator saturation at the URDF's ``effort``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import ConfigError
+from ..model import Hand
+
+__all__ = ["Perturbation", "perturbed_hand", "Disturbance", "PlantOptions"]
+
+Scale = float | Mapping[str, float]
+
+
+def _scale_per_body(hand: Hand, key: str, scale: Scale) -> np.ndarray:
+    """(nv,) factor per body from a number, or a mapping of digit or body names to numbers."""
+    out = np.ones(hand.nv)
+    if isinstance(scale, Mapping):
+        for name, value in scale.items():
+            if name in hand.digits:
+                out[list(hand.digits[name])] = value
+            elif name in hand.body_names:
+                out[hand.body_names.index(name)] = value
+            else:
+                raise ConfigError(key, f"'{name}' is neither a digit ({', '.join(hand.digits)}) nor a body "
+                                  f"({', '.join(hand.body_names)})", name)
+    else:
+        out[:] = scale
+    if not np.all(np.isfinite(out)) or np.any(out <= 0):
+        raise ConfigError(key, f"scales must be positive finite numbers, got {scale!r}", scale)
+    return out
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """Scales applied to the true model's bodies.
+
+    Attributes:
+        mass_scale: A number, or digit/body name -> number: factor on each body's mass.
+        inertia_scale: Same for the rotational inertia about the centre of mass;
+            ``None`` means "as the mass" (a density change of the same shape).
+    """
+
+    mass_scale: Scale = 1.0
+    inertia_scale: Scale | None = None
+
+    @property
+    def is_identity(self) -> bool:
+        return self.mass_scale == 1.0 and self.inertia_scale in (None, 1.0)
+
+
+def perturbed_hand(hand: Hand, perturbation: Perturbation) -> Hand:
+    """A new :class:`Hand` whose bodies carry the scaled masses and inertias (same kinematics)."""
+    if perturbation.is_identity:
+        return hand
+    ms = _scale_per_body(hand, "plant.mass_scale", perturbation.mass_scale)
+    inertia = perturbation.mass_scale if perturbation.inertia_scale is None else perturbation.inertia_scale
+    js = _scale_per_body(hand, "plant.inertia_scale", inertia)
+    pi = []
+    for k in range(hand.nv):
+        body = hand.model.inertias[k + 1]
+        scaled = pin.Inertia(body.mass * ms[k], np.array(body.lever), np.array(body.inertia) * js[k])
+        pi.append(scaled.toDynamicParameters())
+    return hand.with_parameters(np.concatenate(pi))
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """tau_dis(t) = bias + amplitude * sin(2 pi frequency t + phase), per joint (N m, Hz, rad).
+
+    Each field is a number (all joints) or an (nv,) sequence.
+    """
+
+    bias: float | tuple[float, ...] = 0.0
+    amplitude: float | tuple[float, ...] = 0.0
+    frequency: float = 0.0
+    phase: float = 0.0
+
+    def function(self, nv: int) -> Callable[[np.ndarray], np.ndarray] | None:
+        """Vectorised tau_dis: (N,) times -> (N, nv) torques, or ``None`` when identically zero."""
+        bias = np.broadcast_to(np.asarray(self.bias, dtype=float), (nv,)).copy()
+        amp = np.broadcast_to(np.asarray(self.amplitude, dtype=float), (nv,)).copy()
+        if not (np.all(np.isfinite(bias)) and np.all(np.isfinite(amp)) and np.isfinite(self.frequency)):
+            raise ConfigError("plant.disturbance", "expected finite numbers", self)
+        if not np.any(bias) and not np.any(amp):
+            return None
+        w, phase = 2 * np.pi * self.frequency, self.phase
+        return lambda t: bias + amp * np.sin(w * np.asarray(t, dtype=float)[:, None] + phase)
+
+
+@dataclass(frozen=True)
+class PlantOptions:
+    """What the plant adds to the rigid-body dynamics.
+
+    Attributes:
+        perturbation: Mass and inertia scales of the true model.
+        disturbance: Disturbance torque tau_dis(t).
+        noise_q: Standard deviation of the position measurement noise, rad.
+        noise_v: Standard deviation of the velocity measurement noise, rad/s. The
+            noise is drawn once per integration step (continuous control) or per
+            control period (sampled control), from the run's seeded generator.
+        torque_limit: Saturate the applied torque at the URDF's ``effort`` limits.
+    """
+
+    perturbation: Perturbation = field(default_factory=Perturbation)
+    disturbance: Disturbance = field(default_factory=Disturbance)
+    noise_q: float = 0.0
+    noise_v: float = 0.0
+    torque_limit: bool = False

@@ -1,0 +1,179 @@
+"""Simulation results: time histories, per-joint metrics, and their files.
+
+:class:`SimulationResult` is frozen; ``save`` writes ``.npz`` (arrays plus the
+metadata as JSON) and ``to_csv`` a CSV of the time histories, both atomically
+(a temporary file in the same folder, then ``os.replace``), so an interrupt never
+leaves a half-written file.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import InputError
+from .files import atomic_write
+
+__all__ = ["SimulationResult", "JointMetrics", "ERROR_BOUND_DEG"]
+
+ERROR_BOUND_DEG = 1.0  # the paper's claim: every joint's error below 1 degree after convergence
+
+
+@dataclass(frozen=True)
+class JointMetrics:
+    """Tracking metrics of one joint (degrees for people, as in the paper's figures).
+
+    Attributes:
+        name, digit: Joint and digit names.
+        max_abs_err_after_1s_deg: max |e| over t >= t0 + 1 s, deg.
+        settle_time_s: Time after t0 from which |e| stays below 1 deg (``None`` if it never does).
+        rms_err_deg: RMS of e over the whole run, deg.
+        peak_torque_Nm: max |tau|, N m.
+    """
+
+    name: str
+    digit: str
+    max_abs_err_after_1s_deg: float
+    settle_time_s: float | None
+    rms_err_deg: float
+    peak_torque_Nm: float
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """A closed-loop run.
+
+    Attributes:
+        t: (N,) time, s.
+        q, v: (N, nv) joint angles (rad) and speeds (rad/s) of the plant.
+        qd, qd_dot: (N, nv) the reference, rad and rad/s.
+        tau: (N, nv) commanded torque (after saturation, before the disturbance), N m.
+        state: (N, ns) the controller's internal state (the parameter estimate).
+        joint_names: nv names; digits: digit -> joint indices; state_names: ns names.
+        true_state: (ns,) the true value of the estimated parameters, or empty.
+        metadata: JSON-able description (configuration, versions, seed, integrator, timings).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    qd: np.ndarray
+    qd_dot: np.ndarray
+    tau: np.ndarray
+    state: np.ndarray
+    joint_names: list[str]
+    digits: dict[str, tuple[int, ...]]
+    state_names: list[str]
+    true_state: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray], plan, hand, controller, metadata: dict) -> "SimulationResult":
+        """Build from the simulator's histories (keys t, q, v, tau, state) and the plan."""
+        t = arrays["t"]
+        qd, qd_dot, _ = plan.sample(t) if t.size else (np.zeros((0, hand.nv)),) * 3
+        true = metadata.pop("true_state", None)
+        return cls(t=t, q=arrays["q"], v=arrays["v"], qd=np.asarray(qd), qd_dot=np.asarray(qd_dot),
+                   tau=arrays["tau"], state=arrays["state"], joint_names=list(hand.joint_names),
+                   digits=dict(hand.digits), state_names=list(controller.state_names),
+                   true_state=np.zeros(0) if true is None else np.asarray(true, dtype=float), metadata=metadata)
+
+    # metrics --------------------------------------------------------------------------------------
+    @property
+    def error(self) -> np.ndarray:
+        """(N, nv) tracking error e = qd - q, rad."""
+        return self.qd - self.q
+
+    def digit_of(self, index: int) -> str:
+        return next(d for d, idx in self.digits.items() if index in idx)
+
+    def metrics(self, *, after: float = 1.0, bound_deg: float = ERROR_BOUND_DEG) -> list[JointMetrics]:
+        """Per-joint :class:`JointMetrics` (`after`: s after t0; `bound_deg`: the settle bound), in digit order."""
+        err = np.degrees(np.abs(self.error))
+        t_rel = self.t - self.t[0]
+        late = t_rel >= after - 1e-12
+        out = []
+        for i in (i for idx in self.digits.values() for i in idx):
+            above = np.flatnonzero(err[:, i] >= bound_deg)
+            if above.size == 0:
+                settle: float | None = 0.0
+            elif above[-1] + 1 < len(self.t):
+                settle = float(t_rel[above[-1] + 1])
+            else:
+                settle = None
+            out.append(JointMetrics(
+                name=self.joint_names[i], digit=self.digit_of(i),
+                max_abs_err_after_1s_deg=float(err[late, i].max()) if late.any() else math.nan,
+                settle_time_s=settle, rms_err_deg=float(np.sqrt(np.mean(err[:, i] ** 2))),
+                peak_torque_Nm=float(np.abs(self.tau[:, i]).max())))
+        return out
+
+    def all_below(self, *, after: float = 1.0, bound_deg: float = ERROR_BOUND_DEG) -> bool:
+        """Every joint's |e| below `bound_deg` for t >= t0 + `after`."""
+        return all(m.max_abs_err_after_1s_deg < bound_deg for m in self.metrics(after=after, bound_deg=bound_deg))
+
+    # files ----------------------------------------------------------------------------------------
+    def save(self, path: str | Path) -> Path:
+        """Write the result as ``.npz`` (atomically). Keys: t, q, v, qd, qd_dot, tau, state, true_state,
+        joint_names, state_names, digits (JSON), metadata (JSON), urdf."""
+        buf = io.BytesIO()
+        np.savez_compressed(
+            buf, t=self.t, q=self.q, v=self.v, qd=self.qd, qd_dot=self.qd_dot, tau=self.tau, state=self.state,
+            true_state=self.true_state, joint_names=np.array(self.joint_names),
+            state_names=np.array(self.state_names, dtype=str),
+            digits=np.array(json.dumps({d: list(i) for d, i in self.digits.items()})),
+            metadata=np.array(json.dumps(self.metadata, default=_jsonable)),
+            urdf=np.array(str(self.metadata.get("urdf", ""))))
+        return atomic_write(path, buf.getvalue())
+
+    @classmethod
+    def load(cls, path: str | Path) -> "SimulationResult":
+        """Read a file written by :meth:`save`.
+
+        Raises:
+            InputError: The file is missing or not a prosthand result.
+        """
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                return cls(t=z["t"], q=z["q"], v=z["v"], qd=z["qd"], qd_dot=z["qd_dot"], tau=z["tau"],
+                           state=z["state"], joint_names=[str(n) for n in z["joint_names"]],
+                           digits={d: tuple(i) for d, i in json.loads(str(z["digits"])).items()},
+                           state_names=[str(n) for n in z["state_names"]], true_state=z["true_state"],
+                           metadata=json.loads(str(z["metadata"])))
+        except (OSError, KeyError, ValueError) as exc:
+            raise InputError("path", f"{path} is not a prosthand simulation result ({exc})", str(path)) from None
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write t and, per joint, q, qd (rad), v (rad/s) and tau (N m) as CSV (atomically)."""
+        buf = io.StringIO()
+        w = csv.writer(buf)
+        cols = ["t_s"] + [f"{kind}_{n}" for kind in ("q_rad", "qd_rad", "v_rad_s", "tau_Nm") for n in self.joint_names]
+        w.writerow(cols)
+        table = np.column_stack([self.t, self.q, self.qd, self.v, self.tau])
+        w.writerows([[f"{x:.10g}" for x in row] for row in table])
+        return atomic_write(path, buf.getvalue().encode())
+
+    def estimates_to_csv(self, path: str | Path) -> Path:
+        """Write t and the controller's internal state (parameter estimates) as CSV (atomically)."""
+        buf = io.StringIO()
+        w = csv.writer(buf)
+        w.writerow(["t_s"] + self.state_names)
+        w.writerows([[f"{x:.10g}" for x in row] for row in np.column_stack([self.t, self.state])])
+        return atomic_write(path, buf.getvalue().encode())
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, Path):
+        return str(x)
+    raise TypeError(f"not JSON-able: {type(x).__name__}")

@@ -1,0 +1,392 @@
+"""Closed-loop simulation: a controller tracking a joint plan on the Pinocchio plant.
+
+Continuous-time control (the default, as in the paper) integrates plant and
+controller state together with the IMEX scheme of :mod:`.integrator`. Sampled
+control evaluates the law at a fixed rate, holds the torque (zero-order hold),
+updates the controller state by its forward-Euler discretisation, and integrates
+the plant between samples with RK4 (with the torque held, the plant alone is not
+stiff); :func:`sampled_stability` warns when the gains are unstable at that rate.
+
+A non-finite state or a blow-up stops the run with a :class:`SimulationError`
+naming the time and the joint, carrying the results so far in ``partial``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+import pinocchio as pin
+
+from ..control import Controller
+from ..errors import ConfigError, SimulationError
+from ..model import Hand
+from . import integrator as ars
+from .plant import PlantOptions
+from .reference import ReferenceTable
+from .result import SimulationResult
+
+__all__ = ["SimulationOptions", "JointReference", "simulate", "sampled_stability", "SampledControlWarning"]
+
+
+class SampledControlWarning(UserWarning):
+    """The gains are unstable (or nearly) at the requested control rate."""
+
+
+class JointReference(Protocol):
+    """What the simulator needs of a plan (``prosthand.planning.JointPlan`` has it)."""
+
+    t0: float
+    tf: float
+
+    def sample(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+
+
+@dataclass(frozen=True)
+class SimulationOptions:
+    """How to integrate.
+
+    Attributes:
+        duration: Simulated time, s (from the plan's t0).
+        dt: Integration step, s (continuous control) or the largest plant substep (sampled).
+        control: ``"continuous"`` or ``"sampled"``.
+        rate: Control rate for sampled control, Hz.
+        seed: Seed of the measurement-noise generator.
+        q0: (nv,) initial joint angles, rad (default zeros, the paper's); v0: (nv,) rad/s.
+        max_speed: A joint speed above this (rad/s) is a blow-up.
+        tolerance: Local error tolerance of the adaptive step (continuous control):
+            tolerance rad on q and tolerance / velocity_scale rad/s on q_dot, per step.
+        velocity_scale: See `tolerance`, s.
+        initial_step, max_step: Step size bounds, s. max_growth: largest step growth factor.
+        jacobian_every: Steps between refreshes of the law's torque Jacobian (also refreshed
+            after every rejected step).
+        reference_spacing: Knot spacing of the tabulated reference, s.
+        output_rate: Rate of the uniform time grid the result is resampled on, Hz.
+    """
+
+    duration: float = 20.0
+    dt: float = 1e-3
+    control: str = "continuous"
+    rate: float = 1000.0
+    seed: int = 0
+    q0: tuple[float, ...] | None = None
+    v0: tuple[float, ...] | None = None
+    max_speed: float = 1e4
+    tolerance: float = 1e-7
+    velocity_scale: float = 0.01
+    initial_step: float = 1e-5
+    max_step: float = 0.01
+    max_growth: float = 2.0
+    jacobian_every: int = 20
+    reference_spacing: float = 2e-3
+    output_rate: float = 1000.0
+
+    def __post_init__(self) -> None:
+        for key in ("duration", "dt", "rate", "max_speed", "tolerance", "velocity_scale", "initial_step",
+                    "max_step", "max_growth", "reference_spacing", "output_rate"):
+            value = getattr(self, key)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"simulation.{key}", f"expected a positive number, got {value!r}", value)
+        if self.control not in ("continuous", "sampled"):
+            raise ConfigError("simulation.control", f"expected 'continuous' or 'sampled', got {self.control!r}",
+                              self.control)
+        if self.dt > self.duration:
+            raise ConfigError("simulation.dt", f"{self.dt} s is longer than the duration {self.duration} s",
+                              self.dt)
+
+
+def _initial(key: str, value, nv: int) -> np.ndarray:
+    if value is None:
+        return np.zeros(nv)
+    a = np.asarray(value, dtype=float)
+    if a.shape != (nv,) or not np.all(np.isfinite(a)):
+        raise ConfigError(f"simulation.{key}", f"expected {nv} finite numbers", value)
+    return a
+
+
+class _Log:
+    """Time histories at the accepted steps (or control instants), appended row by row."""
+
+    def __init__(self, nv: int, ns: int) -> None:
+        self.nv, self.ns = nv, ns
+        self.rows: list[tuple] = []
+        self.metadata: dict = {}
+
+    def add(self, t, q, v, tau, state, accel=None) -> None:
+        self.rows.append((t, q, v, tau, state, accel))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        if not self.rows:
+            return {"t": np.zeros(0), **{k: np.zeros((0, self.nv)) for k in ("q", "v", "tau")},
+                    "state": np.zeros((0, self.ns))}
+        cols = list(zip(*self.rows))
+        out = {"t": np.array(cols[0]), "q": np.array(cols[1]), "v": np.array(cols[2]), "tau": np.array(cols[3]),
+               "state": np.array(cols[4]).reshape(len(self.rows), self.ns)}
+        if cols[5][0] is not None:
+            out["accel"] = np.array(cols[5])
+        return out
+
+
+def resample(arrays: dict[str, np.ndarray], rate: float) -> dict[str, np.ndarray]:
+    """Histories at non-uniform steps -> a uniform grid at `rate` Hz (the last step's time included).
+
+    q is interpolated by cubic Hermite with q_dot, q_dot by cubic Hermite with the
+    plant's acceleration (both third-order accurate), torque and state linearly.
+    """
+    t = arrays["t"]
+    if t.size < 2 or "accel" not in arrays:
+        return {k: val for k, val in arrays.items() if k != "accel"}
+    n = int(math.floor((t[-1] - t[0]) * rate + 1e-9))
+    grid = t[0] + np.arange(n + 1) / rate
+    if grid[-1] < t[-1] - 1e-12:
+        grid = np.append(grid, t[-1])
+    i = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, t.size - 2)
+    h = (t[i + 1] - t[i])[:, None]
+    s = ((grid - t[i])[:, None]) / h
+    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+
+    def hermite(p, dp):
+        return h00 * p[i] + h10 * h * dp[i] + h01 * p[i + 1] + h11 * h * dp[i + 1]
+
+    def linear(x):
+        return (1 - s) * x[i] + s * x[i + 1]
+
+    return {"t": grid, "q": hermite(arrays["q"], arrays["v"]), "v": hermite(arrays["v"], arrays["accel"]),
+            "tau": linear(arrays["tau"]), "state": linear(arrays["state"])}
+
+
+def simulate(plant_hand: Hand, controller: Controller, plan: JointReference,
+             options: SimulationOptions = SimulationOptions(), plant: PlantOptions = PlantOptions(), *,
+             progress: Callable[[float], None] | None = None, metadata: dict | None = None) -> SimulationResult:
+    """Run `controller` on the plant `plant_hand` (already perturbed; the controller never sees it).
+
+    Args:
+        plant_hand: The true model (see :func:`~prosthand.simulation.plant.perturbed_hand`).
+        controller: Any :class:`~prosthand.control.Controller`.
+        plan: The joint reference (``sample(t) -> qd, qd_dot, qd_ddot``, each (N, nv)).
+        options: Step, duration, control mode, seed, initial state.
+        plant: Disturbance, noise and torque limits.
+        progress: Called with the completed fraction (0..1) about a hundred times.
+        metadata: Extra JSON-able entries stored with the result.
+
+    Returns:
+        The :class:`SimulationResult` (logged every step or control period).
+
+    Raises:
+        SimulationError: A non-finite state or a blow-up; ``partial`` holds the run so far.
+    """
+    nv = plant_hand.nv
+    if controller.nv != nv:
+        raise ConfigError("controller", f"controls {controller.nv} joints, the plant has {nv}")
+    q0, v0 = _initial("q0", options.q0, nv), _initial("v0", options.v0, nv)
+    rng = np.random.default_rng(options.seed)
+    t0 = float(plan.t0)
+    run = _sampled if options.control == "sampled" else _continuous
+    if options.control == "sampled":
+        sampled_stability(plant_hand, controller, options.rate, q0)
+    started = time.perf_counter()
+    log, steps, fault = run(plant_hand, controller, plan, options, plant, q0, v0, rng, t0, progress)
+    wall = time.perf_counter() - started
+    meta = {"integrator": ars.NAME if options.control == "continuous" else
+            f"sampled control at {options.rate:g} Hz (zero-order hold), plant RK4",
+            "dt": options.dt if options.control == "sampled" else None, "tolerance": options.tolerance,
+            "duration": options.duration, "control": options.control, "rate": options.rate,
+            "seed": options.seed, "steps": steps, "wall_time_s": wall, "controller": controller.name,
+            **(metadata or {})}
+    meta.update(log.metadata)
+    arrays = log.arrays()
+    if options.control == "continuous":
+        arrays = resample(arrays, options.output_rate)
+    result = SimulationResult.from_arrays(arrays, plan, plant_hand, controller, meta)
+    if fault is not None:
+        message, t_fault, joint = fault
+        raise SimulationError(message, time=t_fault, joint=joint, partial=result)
+    return result
+
+
+def _check(q: np.ndarray, v: np.ndarray, t: float, names: list[str], max_speed: float):
+    """None, or (message, time, joint) when the state is non-finite or blows up."""
+    if np.abs(v).max() < max_speed and np.isfinite(q).all():  # NaN compares False: caught here too
+        return None
+    bad = ~np.isfinite(q) | ~np.isfinite(v)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        return f"non-finite state at t = {t:.6g} s, joint '{names[k]}' (q = {q[k]}, v = {v[k]})", t, names[k]
+    k = int(np.argmax(np.abs(v)))
+    return (f"blow-up at t = {t:.6g} s: joint '{names[k]}' at {v[k]:.4g} rad/s exceeds "
+            f"{max_speed:g} rad/s (reduce the step or the gains)", t, names[k])
+
+
+def _continuous(hand: Hand, controller: Controller, plan, options, plant, q, v, rng, t0, progress):
+    model, data = hand.model, hand.model.createData()
+    nv, t_end = hand.nv, t0 + options.duration
+    g, d = ars.GAMMA, ars.DELTA
+    ref = ReferenceTable(plan, t0, t_end, options.reference_spacing)
+    dist = plant.disturbance.function(nv)
+    limit = hand.effort if plant.torque_limit else None
+    eye, names = np.eye(nv), hand.joint_names
+    noise = (plant.noise_q, plant.noise_v) if (plant.noise_q > 0 or plant.noise_v > 0) else None
+    atol_q, atol_v = options.tolerance, options.tolerance / options.velocity_scale
+
+    def plant_accel(t, q, v, tau):
+        if limit is not None:
+            tau = np.clip(tau, -limit, limit)
+        return pin.aba(model, data, q, v, tau if dist is None else tau + dist(np.array([t]))[0]), tau
+
+    s = controller.initial_state()
+    log = _Log(nv, s.size)
+    t, h, steps, rejected, jac_age = t0, options.initial_step, 0, 0, options.jacobian_every
+    next_report, lower = 0.01, np.tril_indices(nv, -1)
+    n_q = n_v = 0.0
+    while True:
+        # Stage 1 at t: the law, the plant's acceleration and the frozen matrices of this step.
+        if noise is not None:  # one draw per step, held over its stages
+            n_q, n_v = noise[0] * rng.standard_normal(nv), noise[1] * rng.standard_normal(nv)
+        ref1 = ref(t)
+        tau, s_dot1, lin = controller.linearize(q + n_q, v + n_v, *ref1, s,
+                                                torque_jacobian=jac_age >= options.jacobian_every)
+        if lin.Tq is not None:
+            Tq, Tv, jac_age = lin.Tq, lin.Tv, 0
+        a1, tau = plant_accel(t, q, v, tau)
+        log.add(t, q, v, tau, s, a1)
+        if t >= t_end - 1e-12:
+            break
+        m_inv = pin.computeMinverse(model, data, q)  # upper triangle only
+        m_inv[lower] = m_inv.T[lower]
+        Bq, Bv, Bs, Sq, Sv = m_inv @ Tq, m_inv @ Tv, m_inv @ lin.Ts, lin.Sq, lin.Sv
+        fe1 = a1 - (Bq @ q + Bv @ v + Bs @ s)
+        se1 = s_dot1 - (Sq @ q + Sv @ v)
+        while True:  # attempt a step of size h (retried smaller on rejection)
+            h = min(h, t_end - t)
+            hg = h * g
+            solve = np.linalg.inv(eye - hg * (Bv + hg * Bq + hg * (Bs @ (Sv + hg * Sq))))
+
+            def implicit(q_star, v_star, s_star):
+                v_i = solve @ (v_star + hg * (Bq @ q_star + Bs @ (s_star + hg * (Sq @ q_star))))
+                q_i = q_star + hg * v_i
+                return q_i, v_i, s_star + hg * (Sq @ q_i + Sv @ v_i)
+
+            # Stage 2 (time t + g h)
+            v_star, s_star = v + hg * fe1, s + hg * se1
+            q2, v2, s2 = implicit(q, v_star, s_star)
+            tau2, s_dot2 = controller.output(q2 + n_q, v2 + n_v, *ref(t + hg), s2)
+            a2, _ = plant_accel(t + hg, q2, v2, tau2)
+            # f_E = f - f_I at stage 2, plus the implicit increments (v2 - v*)/hg, (s2 - s*)/hg
+            fe2 = a2 - (Bq @ q2 + Bv @ v2 + Bs @ s2)
+            se2 = s_dot2 - (Sq @ q2 + Sv @ v2)
+            # Stage 3 (time t + h): the step's result
+            c = (1.0 - g) / g
+            q_star = q + h * (1.0 - g) * v2
+            v_star3 = v + h * (d * fe1 + (1.0 - d) * fe2) + c * (v2 - v_star)
+            s_star3 = s + h * (d * se1 + (1.0 - d) * se2) + c * (s2 - s_star)
+            q3, v3, s3 = implicit(q_star, v_star3, s_star3)
+            # Embedded IMEX Euler (explicit at t, implicit at t + h): an O(h^2) local error estimate.
+            err = max(np.abs(q3 - q - h * v3).max() / atol_q,
+                      np.abs(v3 - v - h * fe1 - (v3 - v_star3) / g).max() / atol_v)
+            if not err < 1e10:  # NaN included
+                err = 1e10
+            factor = min(options.max_growth, max(0.2, 0.9 / math.sqrt(max(err, 1e-10))))
+            if err <= 1.0:
+                break
+            rejected += 1
+            h *= factor
+            if h < 1e-12:
+                return log, steps, (f"step size underflow at t = {t:.6g} s (the closed loop is not integrable "
+                                    "at this tolerance)", t, None)
+            if jac_age > 0:  # a stale torque Jacobian may be the cause: refresh it for the retry
+                _, _, fresh = controller.linearize(q + n_q, v + n_v, *ref1, s, torque_jacobian=True)
+                Tq, Tv, jac_age = fresh.Tq, fresh.Tv, 0
+                Bq, Bv = m_inv @ Tq, m_inv @ Tv
+                fe1 = a1 - (Bq @ q + Bv @ v + Bs @ s)
+        t, q, v, s = t + h, q3, v3, s3
+        steps += 1
+        jac_age += 1
+        h = min(h * factor, options.max_step)
+        fault = _check(q, v, t, names, options.max_speed)
+        if fault is not None:
+            return log, steps, fault
+        if progress is not None and (t - t0) / options.duration >= next_report:
+            progress((t - t0) / options.duration)
+            next_report += 0.01
+    log.metadata = {"rejected_steps": rejected}
+    return log, steps, None
+
+
+def _sampled(hand: Hand, controller: Controller, plan, options, plant, q, v, rng, t0, progress):
+    model, data = hand.model, hand.model.createData()
+    nv, period = hand.nv, 1.0 / options.rate
+    n_samples = max(1, int(round(options.duration / period)))
+    sub = max(1, int(math.ceil(period / options.dt)))
+    h = period / sub
+    t_k = t0 + period * np.arange(n_samples + 1)
+    ref = plan.sample(t_k)
+    dist = plant.disturbance.function(nv)
+    limit = hand.effort if plant.torque_limit else None
+    names = hand.joint_names
+    s = controller.initial_state()
+    log = _Log(nv, s.size)
+    every = max(1, n_samples // 100)
+    for k in range(n_samples + 1):
+        qm = q + plant.noise_q * rng.standard_normal(nv) if plant.noise_q > 0 else q
+        vm = v + plant.noise_v * rng.standard_normal(nv) if plant.noise_v > 0 else v
+        tau, s_dot = controller.output(qm, vm, ref[0][k], ref[1][k], ref[2][k], s)
+        if limit is not None:
+            tau = np.clip(tau, -limit, limit)
+        log.add(t_k[k], q, v, tau, s)
+        if k == n_samples:
+            break
+        s = s + period * s_dot
+        for j in range(sub):  # RK4 on the plant with the torque held
+            t = t_k[k] + j * h
+            u0, u_mid, u1 = (tau,) * 3 if dist is None else tuple(tau + dist(np.array([t, t + h / 2, t + h])))
+            k1v = pin.aba(model, data, q, v, u0)
+            k2v = pin.aba(model, data, q + 0.5 * h * v, v + 0.5 * h * k1v, u_mid)
+            k3v = pin.aba(model, data, q + 0.5 * h * (v + 0.5 * h * k1v), v + 0.5 * h * k2v, u_mid)
+            k4v = pin.aba(model, data, q + h * (v + 0.5 * h * k2v), v + h * k3v, u1)
+            q = q + h / 6 * (v + 2 * (v + 0.5 * h * k1v) + 2 * (v + 0.5 * h * k2v) + (v + h * k3v))
+            v = v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        fault = _check(q, v, t_k[k + 1], names, options.max_speed)
+        if fault is not None:
+            return log, k + 1, fault
+        if progress is not None and (k + 1) % every == 0:
+            progress((k + 1) / n_samples)
+    return log, n_samples, None
+
+
+def sampled_stability(hand: Hand, controller: Controller, rate: float, q0: np.ndarray, *,
+                      warn: bool = True) -> float:
+    """Spectral radius of the sampled linear feedback loop at `rate` (Hz), worst over q0 and the limits' middle.
+
+    The law's feedback tau = -Kq q - Kv v held over T = 1/rate on the plant
+    q_ddot = M^-1 tau gives x_{k+1} = (Ad - Bd K) x_k; a radius >= 1 is unstable.
+    Warns (:class:`SampledControlWarning`) when the radius is >= 1.
+
+    Returns:
+        The largest spectral radius found.
+    """
+    Kq, Kv = controller.feedback_gains()
+    if not np.any(Kq) and not np.any(Kv):
+        return 0.0
+    T, n = 1.0 / rate, hand.nv
+    worst = 0.0
+    for q in (q0, 0.5 * (hand.lower + hand.upper)):
+        m_inv = np.linalg.inv(hand.mass_matrix(q))
+        ad = np.block([[np.eye(n), T * np.eye(n)], [np.zeros((n, n)), np.eye(n)]])
+        bd = np.vstack([0.5 * T**2 * m_inv, T * m_inv])
+        worst = max(worst, float(np.max(np.abs(np.linalg.eigvals(ad - bd @ np.hstack([Kq, Kv]))))))
+    if warn and worst >= 1.0:
+        low, high = rate, rate
+        while high < 1e7 and sampled_stability(hand, controller, high, q0, warn=False) >= 1.0:
+            low, high = high, 2.0 * high
+        for _ in range(30):  # bisect the stability boundary
+            mid = 0.5 * (low + high)
+            low, high = (mid, high) if sampled_stability(hand, controller, mid, q0, warn=False) >= 1.0 else (low, mid)
+        warnings.warn(SampledControlWarning(
+            f"the {controller.name} gains are unstable sampled at {rate:g} Hz (spectral radius {worst:.3g} >= 1): "
+            f"expect divergence; the loop needs a rate above about {high:.0f} Hz (or lower gains)"), stacklevel=3)
+    return worst
