@@ -35,7 +35,7 @@ from meshcat.path import Path as TreePath
 
 from ..errors import InputError, URDFError
 from ..model import Hand
-from .objects import CORNER_SIGNS, Box, SceneObject, Sphere
+from .objects import CORNER_SIGNS, Box, SceneObject
 
 __all__ = ["HandVisuals", "load_visuals", "scene_commands", "pack", "CAMERA_FOV_DEG", "CAMERA_DIRECTION"]
 
@@ -125,7 +125,9 @@ def _geometry_model(hand: Hand) -> pin.GeometryModel:
         lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
         detail = next((line[len("message:"):].strip() for line in lines if line.startswith("message:")),
                       lines[-1] if lines else type(exc).__name__)
-        raise URDFError(hand.urdf_path, f"Pinocchio could not load the visual geometry ({detail})") from None
+        links = [f"link '{m.link}'" for m in hand.description.meshes if m.kind == "visual" and str(m.path) in detail]
+        raise URDFError(hand.urdf_path, f"Pinocchio could not load the visual geometry ({detail})",
+                        element=links[0] if links else None) from None
 
 
 def _mesh_geometry(obj: pin.GeometryObject, link: str, urdf: str) -> tuple[mg.Geometry, np.ndarray]:
@@ -198,34 +200,36 @@ def load_visuals(hand: Hand) -> HandVisuals:
                        np.array(placements).reshape(-1, 4, 4), np.array(corners).reshape(-1, 8, 3))
 
 
-def world_placements(hand: Hand, visuals: HandVisuals, configurations: np.ndarray) -> np.ndarray:
-    """(F, V, 4, 4) placement of every visual in the root frame for each of the (F, nq) configurations."""
+def world_placements(hand: Hand, visuals: HandVisuals, configurations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Forward kinematics of the (F, nq) configurations, rad.
+
+    Returns:
+        (F, V, 4, 4) placement of every visual in the root frame, m, and (F * njoints, 3) the
+        joint origins, m (which bound the scene even where a URDF has no visuals).
+    """
     data = hand.model.createData()
-    out = np.empty((len(configurations), len(visuals.paths), 4, 4))
+    poses = np.empty((len(configurations), len(visuals.paths), 4, 4))
+    origins = np.empty((len(configurations), hand.model.njoints, 3))
     for f, q in enumerate(configurations):
         pin.forwardKinematics(hand.model, data, q)
         joint_poses = [data.oMi[j].homogeneous for j in range(hand.model.njoints)]
+        origins[f] = [pose[:3, 3] for pose in joint_poses]
         for v, (joint, placement) in enumerate(zip(visuals.joints, visuals.placements)):
-            out[f, v] = joint_poses[joint] @ placement
-    return out
+            poses[f, v] = joint_poses[joint] @ placement
+    return poses, origins.reshape(-1, 3)
 
 
-def _joint_origins(hand: Hand, configurations: np.ndarray) -> np.ndarray:
-    data = hand.model.createData()
-    points = []
-    for q in configurations:
-        pin.forwardKinematics(hand.model, data, q)
-        points.extend(np.array(data.oMi[j].translation) for j in range(hand.model.njoints))
-    return np.array(points).reshape(-1, 3)
+def _tree(path: str) -> TreePath:
+    return TreePath(tuple(path.strip("/").split("/")))
 
 
-def _object_node(item: SceneObject) -> tuple[str, _Placed]:
+def _object_node(item: SceneObject) -> tuple[TreePath, _Placed]:
     path = f"/objects/{item.name}"
     geometry = mg.Box(list(item.size)) if isinstance(item, Box) else mg.Sphere(item.radius)
     material = _colour(item.rgba)
     shown = _Placed(geometry, material, np.eye(4))
     shown.uuid, geometry.uuid, material.uuid = _uuid(path), _uuid(path, "geometry"), _uuid(path, "material")
-    return path, shown
+    return _tree(path), shown
 
 
 def _three_js(point: np.ndarray) -> list[float]:
@@ -272,7 +276,7 @@ def _animation(paths: tuple[str, ...], poses: np.ndarray, frame_numbers: np.ndar
         quaternions = [pin.Quaternion(rotation).coeffs().tolist() for rotation in poses[:, v, :3, :3]]  # x y z w
         tracks = {"position": AnimationTrack("position", "vector3", frames, positions),
                   "quaternion": AnimationTrack("quaternion", "quaternion", frames, quaternions)}
-        animation.clips[TreePath(tuple(paths[v].strip("/").split("/")))] = AnimationClip(tracks, fps=fps)
+        animation.clips[_tree(paths[v])] = AnimationClip(tracks, fps=fps)
     return animation
 
 
@@ -293,17 +297,15 @@ def scene_commands(hand: Hand, visuals: HandVisuals, configurations: np.ndarray,
         meshcat command objects, in the order the viewer must apply them, and the camera's
         orbit target (3,) in three.js coordinates.
     """
-    poses = world_placements(hand, visuals, configurations)
+    poses, origins = world_placements(hand, visuals, configurations)
     commands: list = []
     for v, (path, shown) in enumerate(zip(visuals.paths, visuals.objects)):
-        tree_path = TreePath(tuple(path.strip("/").split("/")))
-        commands += [SetObject(shown, path=tree_path), SetTransform(poses[0, v], tree_path)]
-    points = [np.einsum("fvij,vkj->fvki", poses[:, :, :3, :3], visuals.corners).reshape(-1, 3)
-              + np.repeat(poses[:, :, :3, 3], 8, axis=1).reshape(-1, 3),
-              _joint_origins(hand, configurations)]
+        commands += [SetObject(shown, path=_tree(path)), SetTransform(poses[0, v], _tree(path))]
+    corners = (np.einsum("fvij,vkj->fvki", poses[:, :, :3, :3], visuals.corners)
+               + poses[:, :, None, :3, 3])  # (F, V, 8, 3) in the root frame
+    points = [corners.reshape(-1, 3), origins]
     for item in objects:
-        path, shown = _object_node(item)
-        tree_path = TreePath(("objects", item.name))
+        tree_path, shown = _object_node(item)
         commands += [SetObject(shown, path=tree_path), SetTransform(item.placement(), tree_path)]
         points.append(item.corners())
     points = np.concatenate(points)
