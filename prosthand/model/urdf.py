@@ -1,38 +1,60 @@
 """Read and validate a URDF before anything reaches Pinocchio.
 
-Pinocchio's URDF parser accepts non-physical models silently (a negative mass,
-an indefinite inertia, a mass of ``nan``, a kinematic cycle whose subtree it
-drops). prosthand therefore reads the file itself, with the standard library's
-XML parser, and refuses anything that is not a fixed-base tree of revolute,
-prismatic and fixed joints with physical inertias. Every refusal is a
-:class:`~prosthand.errors.URDFError` naming the file, the element and the value.
+Pinocchio's URDF parser (urdfdom) accepts non-physical models silently (a negative
+mass, an indefinite inertia, a mass of ``nan``, a kinematic cycle whose subtree it
+drops), and it drops an ``<inertial>`` whose numbers it cannot parse (``1_0``, `` 0.5 ``)
+with a message on the C stderr, keeping the link massless. prosthand therefore
+reads the file itself, with the standard library's XML parser, refuses anything
+that is not a fixed-base tree of revolute, prismatic and fixed joints with
+physical inertias, and hands Pinocchio a *canonical* URDF written from the values
+it validated (:attr:`URDFDescription.xml`): every number rewritten as the double
+that was checked, defaults written out, mesh filenames made absolute, and only the
+elements listed below kept. Pinocchio can therefore never read a value that was
+not checked. Every refusal is a :class:`~prosthand.errors.URDFError` naming the
+file, the element and the value.
 
 What is refused, and why:
 
-* unreadable files, files over :data:`MAX_BYTES`, malformed XML, a root element
-  other than ``<robot>``;
+* unreadable files, files over :data:`MAX_BYTES`, empty files, bytes that are not
+  UTF-8 (URDF files are UTF-8), malformed XML, a root element other than
+  ``<robot>``, a ``version`` other than 1.0 to 1.2;
 * any ``<!DOCTYPE``/``<!ENTITY`` (entity expansion is a denial-of-service vector
   and URDF never needs it);
 * missing or duplicate link and joint names, joints naming links that do not
   exist, a link that is the child of two joints, several root links, no root
   link (a cycle), links not reachable from the root, more than
-  :data:`MAX_LINKS` links;
+  :data:`MAX_LINKS` links or joints, no revolute or prismatic joint or more than
+  :data:`MAX_MOVABLE_JOINTS` of them (Pinocchio's memory grows as their cube);
 * ``continuous``, ``floating`` and ``planar`` joints (Pinocchio gives a
   continuous joint two configuration coordinates, ``cos`` and ``sin``, so q would
   no longer be a vector of angles; write ``revolute`` with explicit limits
   instead), mimic joints, revolute/prismatic joints without a complete
   ``<limit lower upper effort velocity>``, or with lower > upper, a zero axis;
-* non-finite or unparsable numbers, vectors of the wrong length;
+* numbers that are not plain decimals (``1.5``, ``-2e-3``; not ``1_0``, ``0x1``),
+  non-finite numbers, numbers beyond +-:data:`MAX_MAGNITUDE`, vectors of the wrong length;
 * a mass < 0, a mass of 0 with a non-zero inertia, an inertia that is not
   symmetric positive definite or whose principal moments break the triangle
   inequality (with ``lenient_inertia=True`` the triangle inequality only warns,
   :class:`~prosthand.errors.URDFWarning`: such bodies are not rigid bodies, but
   their mass matrix stays positive definite, and some published URDFs, the
-  Allegro hand's fingertips among them, have them), a movable joint that moves no mass (the mass matrix would be
-  singular). An ``<inertial>`` whose mass and inertia are all zero is read as no
-  inertial (a massless frame link), as ROS tools do;
-* mesh filenames that leave the URDF's folder (relative or ``file://`` paths) or
-  their package (``package://``), and any network URL.
+  Allegro hand's fingertips among them, have them), a movable joint that moves no
+  mass (the mass matrix would be singular). An ``<inertial>`` whose mass and
+  inertia are all zero is read as no inertial (a massless frame link), as ROS
+  tools do;
+* mesh and texture filenames that leave the URDF's folder (relative, absolute or
+  ``file://`` paths) or their package (``package://``), and any network URL. A
+  ``package://NAME/...`` resolves, offline, to the nearest folder named NAME at
+  or above the URDF's folder, or to the subfolder NAME of the URDF's folder;
+* colours that are not four numbers in [0, 1], top-level materials defined twice
+  or with neither colour nor texture.
+
+What is kept for Pinocchio: the robot's name; top-level materials; links with
+their inertial, visuals (origin, geometry, material) and collisions; joints with
+parent, child, origin, axis, limit and ``<dynamics damping friction>``. Other
+elements (``<transmission>``, ``<gazebo>``, ``<calibration>``,
+``<safety_controller>``, a fixed joint's ``<limit>``) are not used by prosthand
+and are left out. A visual naming a material that is defined nowhere (e.g. a
+Gazebo material) loses it, with a :class:`~prosthand.errors.URDFWarning`.
 """
 
 from __future__ import annotations
@@ -49,12 +71,25 @@ import numpy as np
 
 from ..errors import URDFError, URDFWarning
 
-__all__ = ["URDFDescription", "LinkSpec", "JointSpec", "read_urdf", "parse_urdf", "MAX_BYTES", "MAX_LINKS"]
+__all__ = ["URDFDescription", "LinkSpec", "JointSpec", "MeshSpec", "read_urdf", "parse_urdf",
+           "MAX_BYTES", "MAX_LINKS", "MAX_MOVABLE_JOINTS", "MAX_MAGNITUDE"]
 
-MAX_BYTES = 10_000_000  # larger URDFs are refused before parsing (keeps validation well under 2 s)
-MAX_LINKS = 1000  # more links are refused (Pinocchio's parser recurses once per link)
+MAX_BYTES = 4_000_000  # larger URDFs are refused unparsed (common robots take < 0.3 MB; 4 MB parse in < 0.5 s)
+MAX_LINKS = 1000  # more links (or joints) are refused (Pinocchio's parser recurses once per link)
+# More revolute/prismatic joints are refused: a pin.Data holds O(nv^3) numbers (400 joints in
+# a chain take 4 GB and seconds to allocate); a hand has 14 to 30, a humanoid about 60.
+MAX_MOVABLE_JOINTS = 100
 MOVABLE = ("revolute", "prismatic")
 _REL_TOL = 1e-12  # relative tolerance of the inertia checks
+# A plain decimal number, as the URDF specification and C++'s strtod agree on it.
+_NUMBER = re.compile(r"\s*[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?\s*")
+_NON_FINITE = re.compile(r"\s*[+-]?(?:nan|inf|infinity)\s*", re.IGNORECASE)
+_PACKAGE = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]{0,254}")
+_VERSION = re.compile(r"1\.[0-2]")
+_SHOW = 60  # characters of a value shown in a message
+# Larger magnitudes are refused: no robot has them, and their squares and products (m l^2,
+# |x|^2 in a norm) would overflow to inf in the dynamics.
+MAX_MAGNITUDE = 1e20
 
 
 @dataclass(frozen=True)
@@ -82,7 +117,7 @@ class LinkSpec:
         name: Link name.
         mass: kg.
         com: (3,) centre of mass in the link frame, m.
-        inertia: (3, 3) inertia about the centre of mass in the link frame's axes, kg m^2.
+        inertia: (3, 3) inertia about the centre of mass in the inertial frame's axes, kg m^2.
         com_rotation: (3, 3) rotation of the inertial frame in the link frame.
     """
 
@@ -120,11 +155,12 @@ class JointSpec:
 
 @dataclass(frozen=True)
 class URDFDescription:
-    """A validated URDF: its text, links and joints, and the root link.
+    """A validated URDF: its canonical text, links and joints, and the root link.
 
     Attributes:
         path: The file, or ``"<string>"``.
-        xml: The URDF text with mesh filenames replaced by absolute paths.
+        xml: The canonical URDF handed to Pinocchio: only validated elements, every
+            number written as the double that was checked, mesh filenames absolute.
         name: The robot's name.
         links: Link name to :class:`LinkSpec`, in file order.
         joints: Joint name to :class:`JointSpec`, in file order.
@@ -159,9 +195,10 @@ def read_urdf(path: str | os.PathLike[str], *, lenient_inertia: bool = False) ->
         if size > MAX_BYTES:
             raise URDFError(str(p), f"file is {size} bytes; URDFs over {MAX_BYTES} bytes are refused")
         data = p.read_bytes()
-    except OSError as exc:
-        raise URDFError(str(p), f"cannot read the file ({exc.strerror or exc})") from None
-    return parse_urdf(data, path=str(p), base_dir=p.resolve().parent, lenient_inertia=lenient_inertia)
+        base_dir = p.resolve().parent
+    except (OSError, RuntimeError) as exc:  # RuntimeError: a symlink loop in resolve()
+        raise URDFError(str(p), f"cannot read the file ({getattr(exc, 'strerror', None) or exc})") from None
+    return parse_urdf(data, path=str(p), base_dir=base_dir, lenient_inertia=lenient_inertia)
 
 
 def parse_urdf(data: bytes | str, *, path: str = "<string>", base_dir: Path | None = None,
@@ -171,130 +208,236 @@ def parse_urdf(data: bytes | str, *, path: str = "<string>", base_dir: Path | No
     Raises:
         URDFError: As listed in the module docstring.
     """
-    raw = data.encode("utf-8") if isinstance(data, str) else bytes(data)
+    raw = data.encode("utf-8", errors="surrogatepass") if isinstance(data, str) else bytes(data)
     if len(raw) > MAX_BYTES:
         raise URDFError(path, f"text is {len(raw)} bytes; URDFs over {MAX_BYTES} bytes are refused")
-    if re.search(rb"<!\s*(DOCTYPE|ENTITY)", raw, flags=re.IGNORECASE):
-        raise URDFError(path, "DOCTYPE and ENTITY declarations are refused (entity expansion is unsafe "
-                        "and URDF does not use it)")
+    text = _decode(raw, path)
+    if not text.strip():
+        raise URDFError(path, "the file is empty; expected a <robot> element")
+    # Decoded first, so that no other encoding (UTF-16, say) can hide a declaration from this test.
+    declaration = re.search(r"<!\s*(DOCTYPE|ENTITY)[^>\[]{0,40}", text, flags=re.IGNORECASE)
+    if declaration:
+        line = text.count("\n", 0, declaration.start()) + 1
+        raise URDFError(path, f"'{_show(declaration.group().strip())}' at line {line}: DOCTYPE and ENTITY "
+                        "declarations are refused (entity expansion is unsafe and URDF does not use it)",
+                        value=declaration.group())
     try:
-        root = ET.fromstring(raw)
+        root = ET.fromstring(text)  # a str is parsed as UTF-8 whatever the XML declaration says
     except ET.ParseError as exc:
         raise URDFError(path, f"malformed XML ({exc})") from None
     if root.tag != "robot":
-        raise URDFError(path, f"root element is <{root.tag}>, expected <robot>")
+        raise URDFError(path, f"root element is <{_show(root.tag)}>, expected <robot>", value=root.tag)
     reader = _Reader(path, Path(base_dir) if base_dir is not None else Path.cwd(), lenient_inertia)
+    return reader.read(root)
+
+
+def _decode(raw: bytes, path: str) -> str:
     try:
-        return reader.read(root)
-    except RecursionError:
-        raise URDFError(path, "elements are nested too deeply") from None
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        byte = raw[exc.start:exc.start + 1].hex()
+        raise URDFError(path, f"byte 0x{byte} at offset {exc.start} (line {line}) is not UTF-8; URDF files "
+                        "are UTF-8 text", value=f"0x{byte}") from None
+
+
+def _show(text: object) -> str:
+    """`text` for a one-line message: control characters escaped, long values cut."""
+    s = "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
+    return s if len(s) <= _SHOW else s[:_SHOW] + "..."
+
+
+def _num(x: float) -> str:
+    """The shortest text that C++'s strtod reads back as the same double."""
+    return repr(float(x))
+
+
+def _nums(xs) -> str:
+    return " ".join(_num(x) for x in xs)
 
 
 # ----------------------------------------------------------------------------------------------
 
 class _Reader:
+    """Validates one URDF tree and writes its canonical copy (``self.out``)."""
+
     def __init__(self, path: str, base_dir: Path, lenient_inertia: bool) -> None:
         self.path = path
         self.lenient_inertia = lenient_inertia
         self.base_dir = base_dir.resolve()
         self.meshes: list[MeshSpec] = []
+        self.materials: set[str] = set()
+        self.undefined_materials: dict[str, list[str]] = {}  # name -> the visuals that use it
 
     def fail(self, element: str | None, message: str, value=None):
         raise URDFError(self.path, message, element=element, value=value)
 
     # numbers ---------------------------------------------------------------------------------
+    def parse_number(self, text: str, shown: str, where: str) -> float:
+        if _NON_FINITE.fullmatch(text):
+            self.fail(where, f"{shown} is not finite; expected a finite number", text)
+        if not _NUMBER.fullmatch(text):
+            self.fail(where, f"{shown} is not a number (expected a plain decimal such as 0.04 or -1.5e-3)", text)
+        value = float(text)
+        if not math.isfinite(value):
+            self.fail(where, f"{shown} overflows to {value}; expected a finite number", text)
+        if abs(value) > MAX_MAGNITUDE:
+            self.fail(where, f"{shown} is beyond +-{MAX_MAGNITUDE:g}; such numbers would overflow the dynamics",
+                      text)
+        return value
+
     def number(self, el: ET.Element, attr: str, where: str, default: float | None = None) -> float:
         text = el.get(attr)
         if text is None:
             if default is None:
-                self.fail(where, f"<{el.tag}> lacks the attribute '{attr}'")
+                self.fail(where, f"<{el.tag}> lacks the attribute '{attr}'", attr)
             return default
-        try:
-            value = float(text)
-        except ValueError:
-            self.fail(where, f"<{el.tag} {attr}=\"{text}\"> is not a number", text)
-        if not math.isfinite(value):
-            self.fail(where, f"<{el.tag} {attr}=\"{text}\"> is not finite", text)
-        return value
+        return self.parse_number(text, f"<{el.tag} {attr}=\"{_show(text)}\">", where)
 
-    def vector(self, el: ET.Element | None, attr: str, where: str, default: str, n: int = 3) -> np.ndarray:
+    def vector(self, el: ET.Element | None, attr: str, where: str, default: str | None, n: int = 3) -> np.ndarray:
         text = default if el is None else el.get(attr, default)
-        parts = text.split()
         tag = "?" if el is None else el.tag
+        if text is None:
+            self.fail(where, f"<{tag}> lacks the attribute '{attr}' ({n} numbers)", attr)
+        shown = f"<{tag} {attr}=\"{_show(text)}\">"
+        parts = text.split()
         if len(parts) != n:
-            self.fail(where, f"<{tag} {attr}=\"{text}\"> needs {n} numbers, got {len(parts)}", text)
-        try:
-            values = np.array([float(s) for s in parts])
-        except ValueError:
-            self.fail(where, f"<{tag} {attr}=\"{text}\"> is not a list of numbers", text)
-        if not np.all(np.isfinite(values)):
-            self.fail(where, f"<{tag} {attr}=\"{text}\"> has a non-finite entry", text)
-        return values
+            self.fail(where, f"{shown} needs {n} numbers, got {len(parts)}", text)
+        return np.array([self.parse_number(s, f"{shown} entry '{_show(s)}'", where) for s in parts])
 
-    def origin(self, parent: ET.Element, where: str) -> tuple[np.ndarray, np.ndarray]:
-        el = parent.find("origin")
-        return self.vector(el, "xyz", where, "0 0 0"), self.vector(el, "rpy", where, "0 0 0")
+    def origin(self, src: ET.Element, where: str, out: ET.Element) -> tuple[np.ndarray, np.ndarray]:
+        """Read `src`'s ``<origin>`` and write it, canonical, into `out`."""
+        el = src.find("origin")
+        xyz, rpy = self.vector(el, "xyz", where, "0 0 0"), self.vector(el, "rpy", where, "0 0 0")
+        ET.SubElement(out, "origin", xyz=_nums(xyz), rpy=_nums(rpy))
+        return xyz, rpy
 
-    # elements --------------------------------------------------------------------------------
+    def name(self, el: ET.Element, where: str) -> str:
+        name = el.get("name")
+        if not name or not name.strip():
+            self.fail(where, "lacks the attribute 'name'", name)
+        return name
+
+    # robot -----------------------------------------------------------------------------------
     def read(self, root: ET.Element) -> URDFDescription:
-        name = root.get("name")
-        if not name:
-            self.fail("<robot>", "lacks the attribute 'name'")
-        link_elements = root.findall("link")
+        name = self.name(root, "<robot>")
+        version = root.get("version")
+        if version is not None and not _VERSION.fullmatch(version.strip()):
+            self.fail("<robot>", f"version=\"{_show(version)}\" is not a URDF version prosthand reads "
+                      "(1.0 to 1.2)", version)
+        out = ET.Element("robot", name=name)
+        for el in root.findall("material"):
+            self.top_material(el, out)
+        link_elements, joint_elements = root.findall("link"), root.findall("joint")
         if not link_elements:
             self.fail("<robot>", "has no <link>")
-        if len(link_elements) > MAX_LINKS:
-            self.fail("<robot>", f"has {len(link_elements)} links; more than {MAX_LINKS} are refused")
+        for what, found in (("links", link_elements), ("joints", joint_elements)):
+            if len(found) > MAX_LINKS:
+                self.fail("<robot>", f"has {len(found)} {what}; more than {MAX_LINKS} are refused", len(found))
         links: dict[str, LinkSpec] = {}
         for el in link_elements:
-            link = self.link(el)
+            link = self.link(el, out)
             if link.name in links:
-                self.fail(f"link '{link.name}'", "is defined twice (link names must be unique)", link.name)
+                self.fail(f"link '{_show(link.name)}'", "is defined twice (link names must be unique)", link.name)
             links[link.name] = link
         joints: dict[str, JointSpec] = {}
-        for el in root.findall("joint"):
-            joint = self.joint(el, links)
+        for el in joint_elements:
+            joint = self.joint(el, links, out)
             if joint.name in joints:
-                self.fail(f"joint '{joint.name}'", "is defined twice (joint names must be unique)", joint.name)
+                self.fail(f"joint '{_show(joint.name)}'", "is defined twice (joint names must be unique)",
+                          joint.name)
             joints[joint.name] = joint
         root_link = self.tree(links, joints)
+        movable = sum(j.type in MOVABLE for j in joints.values())
+        if not movable:
+            self.fail("<robot>", "has no revolute or prismatic joint; expected at least one")
+        if movable > MAX_MOVABLE_JOINTS:
+            self.fail("<robot>", f"has {movable} revolute or prismatic joints; more than {MAX_MOVABLE_JOINTS} "
+                      "are refused (Pinocchio's memory grows as their cube)", movable)
         self.moved_mass(links, joints)
-        return URDFDescription(self.path, ET.tostring(root, encoding="unicode"), name, links, joints,
+        if self.undefined_materials:
+            names = ", ".join(f"'{_show(n)}'" for n in self.undefined_materials)
+            count = sum(map(len, self.undefined_materials.values()))
+            warnings.warn(URDFWarning(f"{self.path}: material(s) {names} are defined nowhere in the file; "
+                                      f"{count} visual(s) are left without a colour"), stacklevel=5)
+        return URDFDescription(self.path, ET.tostring(out, encoding="unicode"), name, links, joints,
                                root_link, tuple(self.meshes))
 
-    def link(self, el: ET.Element) -> LinkSpec:
-        name = el.get("name")
-        if not name:
-            self.fail("<link>", "lacks the attribute 'name'")
-        where = f"link '{name}'"
+    # materials -------------------------------------------------------------------------------
+    def colour_and_texture(self, el: ET.Element, where: str, out: ET.Element) -> bool:
+        """Copy `el`'s valid ``<color>``/``<texture>`` into `out`; whether it has either."""
+        colour, texture = el.find("color"), el.find("texture")
+        if colour is not None:
+            rgba = self.vector(colour, "rgba", where, None, 4)
+            if np.any(rgba < 0) or np.any(rgba > 1):
+                self.fail(where, f"<color rgba=\"{_show(colour.get('rgba'))}\"> expected four numbers in [0, 1]",
+                          colour.get("rgba"))
+            ET.SubElement(out, "color", rgba=_nums(rgba))
+        if texture is not None:
+            filename = texture.get("filename")
+            if not filename:
+                self.fail(where, "<texture> lacks the attribute 'filename'", filename)
+            ET.SubElement(out, "texture", filename=str(self.file_path(filename, where, "texture")))
+        return colour is not None or texture is not None
+
+    def top_material(self, el: ET.Element, out: ET.Element) -> None:
+        name = self.name(el, "<robot> <material>")
+        where = f"material '{_show(name)}'"
+        if name in self.materials:
+            self.fail(where, "is defined twice (material names must be unique)", name)
+        material = ET.Element("material", name=name)
+        if not self.colour_and_texture(el, where, material):
+            self.fail(where, "needs a <color rgba=...> or a <texture filename=...>", name)
+        self.materials.add(name)
+        out.append(material)
+
+    def visual_material(self, el: ET.Element, where: str, out: ET.Element) -> None:
+        name = el.get("name", "")  # may be empty when the colour is given inline
+        material = ET.Element("material", name=name)
+        if self.colour_and_texture(el, f"{where} material '{_show(name)}'", material) or name in self.materials:
+            out.append(material)
+        else:  # e.g. a Gazebo material; urdfdom would complain on the C stderr
+            self.undefined_materials.setdefault(name, []).append(where)
+
+    # links -----------------------------------------------------------------------------------
+    def link(self, el: ET.Element, out: ET.Element) -> LinkSpec:
+        name = self.name(el, "<link>")
+        where = f"link '{_show(name)}'"
+        out_link = ET.SubElement(out, "link", name=name)
+        spec = self.inertial(el.find("inertial"), name, f"{where} inertial", out_link)
         for kind in ("visual", "collision"):
-            for geo_parent in el.findall(kind):
-                self.origin(geo_parent, f"{where} {kind}")
-                self.geometry(geo_parent, name, kind)
-        inertial = el.find("inertial")
-        zero3 = np.zeros(3)
+            for shape in el.findall(kind):
+                self.geometry_element(shape, name, kind, f"{where} {kind}", out_link)
+        return spec
+
+    def inertial(self, inertial: ET.Element | None, name: str, where: str, out_link: ET.Element) -> LinkSpec:
+        massless = LinkSpec(name, 0.0, np.zeros(3), np.zeros((3, 3)), np.eye(3))
         if inertial is None:
-            return LinkSpec(name, 0.0, zero3, np.zeros((3, 3)), np.eye(3))
-        where_i = f"{where} inertial"
-        xyz, rpy = self.origin(inertial, where_i)
+            return massless
+        out = ET.Element("inertial")
+        xyz, rpy = self.origin(inertial, where, out)
         mass_el = inertial.find("mass")
         if mass_el is None:
-            self.fail(where_i, "lacks <mass>")
-        mass = self.number(mass_el, "value", where_i)
+            self.fail(where, "lacks <mass value=...>")
+        mass = self.number(mass_el, "value", where)
         inertia_el = inertial.find("inertia")
         if inertia_el is None:
-            self.fail(where_i, "lacks <inertia>")
-        ixx, ixy, ixz, iyy, iyz, izz = (self.number(inertia_el, a, where_i)
-                                        for a in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"))
+            self.fail(where, "lacks <inertia ixx=... ixy=... ixz=... iyy=... iyz=... izz=...>")
+        names = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+        ixx, ixy, ixz, iyy, iyz, izz = (self.number(inertia_el, a, where) for a in names)
         inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
         if mass < 0:
-            self.fail(where_i, f"mass {mass} kg is negative; expected a mass > 0", mass)
+            self.fail(where, f"<mass value=\"{_show(mass_el.get('value'))}\"> is negative; expected a mass > 0 kg",
+                      mass)
         if mass == 0:
             if np.any(inertia != 0):
-                self.fail(where_i, "mass is 0 but the inertia is not: expected a mass > 0 "
-                          "(or a massless link with all-zero inertia, or no <inertial>)", mass)
-            return LinkSpec(name, 0.0, zero3, np.zeros((3, 3)), np.eye(3))
-        self.check_inertia(where_i, inertia)
+                self.fail(where, f"<mass value=\"{_show(mass_el.get('value'))}\"> is 0 but the inertia is not: "
+                          "expected a mass > 0 (or a massless link with all-zero inertia, or no <inertial>)", mass)
+            return massless  # a massless frame link; Pinocchio reads an absent inertial as zero
+        self.check_inertia(where, inertia)
+        ET.SubElement(out, "mass", value=_num(mass))
+        ET.SubElement(out, "inertia", {a: _num(v) for a, v in zip(names, (ixx, ixy, ixz, iyy, iyz, izz))})
+        out_link.append(out)
         return LinkSpec(name, mass, xyz, inertia, _rpy_matrix(rpy))
 
     def check_inertia(self, where: str, inertia: np.ndarray) -> None:
@@ -302,7 +445,7 @@ class _Reader:
         scale = float(np.max(np.abs(moments)))
         written = "ixx={:.6g} iyy={:.6g} izz={:.6g} ixy={:.6g} ixz={:.6g} iyz={:.6g}".format(
             inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2])
-        if moments[0] <= _REL_TOL * scale or scale == 0:
+        if not np.all(np.isfinite(moments)) or scale == 0 or moments[0] <= _REL_TOL * scale:
             self.fail(where, f"inertia ({written}) is not positive definite: principal moments "
                       f"{np.array2string(moments, precision=4)} kg m^2, expected all > 0", written)
         a, b, c = moments
@@ -313,117 +456,165 @@ class _Reader:
             if not self.lenient_inertia:
                 self.fail(where, message + "; load with lenient_inertia=True (--lenient-inertia) to accept "
                           "it with a warning", written)
-            warnings.warn(URDFWarning(f"{self.path}: {where}: {message}"), stacklevel=5)
+            warnings.warn(URDFWarning(f"{self.path}: {where}: {message}"), stacklevel=7)
 
-    def geometry(self, parent: ET.Element, link: str, kind: str) -> None:
-        where = f"link '{link}' {kind}"
+    # geometry --------------------------------------------------------------------------------
+    def geometry_element(self, el: ET.Element, link: str, kind: str, where: str, out_link: ET.Element) -> None:
+        out = ET.SubElement(out_link, kind)
+        if el.get("name"):
+            out.set("name", el.get("name"))
+        self.origin(el, where, out)
+        self.geometry(el, link, kind, where, out)
+        material = el.find("material") if kind == "visual" else None
+        if material is not None:
+            self.visual_material(material, where, out)
+
+    def geometry(self, parent: ET.Element, link: str, kind: str, where: str, out_parent: ET.Element) -> None:
         geo = parent.find("geometry")
         if geo is None or len(geo) != 1:
-            self.fail(where, "needs a <geometry> with exactly one shape")
+            self.fail(where, "needs a <geometry> with exactly one shape (box, cylinder, sphere or mesh)")
         shape = geo[0]
+        out = ET.SubElement(ET.SubElement(out_parent, "geometry"), shape.tag)
         if shape.tag == "box":
-            size = self.vector(shape, "size", where, "")
+            size = self.vector(shape, "size", where, None)
             if np.any(size <= 0):
-                self.fail(where, f"box size {size.tolist()} m, expected three sizes > 0", size.tolist())
-        elif shape.tag == "cylinder":
-            for a in ("radius", "length"):
-                if self.number(shape, a, where) <= 0:
-                    self.fail(where, f"cylinder {a} must be > 0", shape.get(a))
-        elif shape.tag == "sphere":
-            if self.number(shape, "radius", where) <= 0:
-                self.fail(where, "sphere radius must be > 0", shape.get("radius"))
+                self.fail(where, f"<box size=\"{_show(shape.get('size'))}\"> expected three sizes > 0 m",
+                          shape.get("size"))
+            out.set("size", _nums(size))
+        elif shape.tag in ("cylinder", "sphere"):
+            for a in ("radius", "length") if shape.tag == "cylinder" else ("radius",):
+                value = self.number(shape, a, where)
+                if value <= 0:
+                    self.fail(where, f"<{shape.tag} {a}=\"{_show(shape.get(a))}\"> expected a {a} > 0 m",
+                              shape.get(a))
+                out.set(a, _num(value))
         elif shape.tag == "mesh":
             filename = shape.get("filename")
             if not filename:
-                self.fail(where, "<mesh> lacks the attribute 'filename'")
+                self.fail(where, "<mesh> lacks the attribute 'filename'", filename)
             if shape.get("scale") is not None:
-                self.vector(shape, "scale", where, "1 1 1")
-            resolved = self.mesh_path(filename, where)
-            shape.set("filename", str(resolved))
+                out.set("scale", _nums(self.vector(shape, "scale", where, None)))
+            resolved = self.file_path(filename, where, "mesh")
+            out.set("filename", str(resolved))
             self.meshes.append(MeshSpec(link, filename, resolved, kind))
         else:
-            self.fail(where, f"unknown geometry <{shape.tag}>, expected box, cylinder, sphere or mesh")
+            self.fail(where, f"unknown geometry <{_show(shape.tag)}>, expected box, cylinder, sphere or mesh",
+                      shape.tag)
 
-    def mesh_path(self, filename: str, where: str) -> Path:
+    def file_path(self, filename: str, where: str, what: str) -> Path:
+        """The absolute path of a mesh or texture `filename`, refused if it leaves its folder."""
+        shown = f"{what} '{_show(filename)}'"
         if filename.startswith("package://"):
-            rest = filename[len("package://"):]
-            package, _, inner = rest.partition("/")
+            package, _, inner = filename[len("package://"):].partition("/")
+            if not _PACKAGE.fullmatch(package) or package in (".", ".."):
+                self.fail(where, f"{shown}: '{_show(package)}' is not a package name", filename)
             root = _find_package(self.base_dir, package)
             if root is None:
-                self.fail(where, f"mesh '{filename}': package '{package}' is not a folder above the URDF's "
-                          f"folder {self.base_dir}", filename)
-            return self.contained(root / inner, root, filename, where, "its package folder")
+                self.fail(where, f"{shown}: package '{package}' is neither a folder at or above the URDF's "
+                          f"folder {self.base_dir} nor a subfolder of it", filename)
+            return self.contained(root / inner, root, filename, where, shown, "its package folder")
         if "://" in filename and not filename.startswith("file://"):
-            self.fail(where, f"mesh '{filename}': only relative paths, file:// and package:// are accepted "
+            self.fail(where, f"{shown}: only relative paths, file:// and package:// are accepted "
                       "(prosthand never fetches from a network)", filename)
         local = filename[len("file://"):] if filename.startswith("file://") else filename
-        return self.contained(self.base_dir / local, self.base_dir, filename, where, "the URDF's folder")
+        return self.contained(self.base_dir / local, self.base_dir, filename, where, shown, "the URDF's folder")
 
-    def contained(self, candidate: Path, root: Path, filename: str, where: str, what: str) -> Path:
+    def contained(self, candidate: Path, root: Path, filename: str, where: str, shown: str, what: str) -> Path:
         resolved = Path(os.path.realpath(candidate))
         root = Path(os.path.realpath(root))
         if resolved != root and root not in resolved.parents:
-            self.fail(where, f"mesh '{filename}' resolves to {resolved}, which leaves {what} ({root})", filename)
+            self.fail(where, f"{shown} resolves to {_show(resolved)}, which leaves {what} ({root})", filename)
         return resolved
 
-    def joint(self, el: ET.Element, links: dict[str, LinkSpec]) -> JointSpec:
-        name = el.get("name")
-        if not name:
-            self.fail("<joint>", "lacks the attribute 'name'")
-        where = f"joint '{name}'"
+    # joints ----------------------------------------------------------------------------------
+    def joint(self, el: ET.Element, links: dict[str, LinkSpec], out: ET.Element) -> JointSpec:
+        name = self.name(el, "<joint>")
+        where = f"joint '{_show(name)}'"
         jtype = el.get("type")
         if jtype == "continuous":
             self.fail(where, "type 'continuous' is refused: Pinocchio represents it by (cos q, sin q), so the "
                       "configuration would no longer be a vector of angles; write type=\"revolute\" with "
                       "<limit lower=... upper=...> (e.g. -3.14159 and 3.14159) instead", jtype)
         if jtype in ("floating", "planar"):
-            self.fail(where, f"type '{jtype}' is refused: prosthand models fixed-base hands", jtype)
+            self.fail(where, f"type '{jtype}' is refused: prosthand models fixed-base hands, whose joints are "
+                      "revolute, prismatic or fixed", jtype)
         if jtype not in ("revolute", "prismatic", "fixed"):
-            self.fail(where, f"type '{jtype}' is unknown, expected revolute, prismatic or fixed", jtype)
+            self.fail(where, f"type '{_show(jtype)}' is unknown, expected revolute, prismatic or fixed", jtype)
         if el.find("mimic") is not None:
-            self.fail(where, "mimic joints are not supported (each joint must be actuated on its own)")
+            self.fail(where, "mimic joints are not supported (each joint must be actuated on its own)", "mimic")
+        out_joint = ET.SubElement(out, "joint", name=name, type=jtype)
         ends = []
         for tag in ("parent", "child"):
             sub = el.find(tag)
             link = None if sub is None else sub.get("link")
             if not link:
-                self.fail(where, f"lacks <{tag} link=...>")
+                self.fail(where, f"lacks <{tag} link=...>", link)
             if link not in links:
-                self.fail(where, f"{tag} link '{link}' does not exist", link)
+                self.fail(where, f"<{tag} link=\"{_show(link)}\">: link '{_show(link)}' does not exist", link)
+            ET.SubElement(out_joint, tag, link=link)
             ends.append(link)
         if ends[0] == ends[1]:
-            self.fail(where, f"parent and child are the same link '{ends[0]}'", ends[0])
-        xyz, rpy = self.origin(el, where)
+            self.fail(where, f"parent and child are the same link '{_show(ends[0])}'", ends[0])
+        xyz, rpy = self.origin(el, where, out_joint)
         if jtype == "fixed":
             return JointSpec(name, jtype, ends[0], ends[1], xyz, rpy, np.zeros(3))
-        axis = self.vector(el.find("axis"), "xyz", where, "1 0 0")
+        axis_el = el.find("axis")
+        axis = self.vector(axis_el, "xyz", where, "1 0 0")
         norm = float(np.linalg.norm(axis))
         if norm < 1e-9:
-            self.fail(where, f"axis {axis.tolist()} is zero", axis.tolist())
-        limit = el.find("limit")
-        if limit is None:
-            self.fail(where, f"a {jtype} joint needs <limit lower=... upper=... effort=... velocity=...>")
-        lower, upper, effort, velocity = (self.number(limit, a, where) for a in ("lower", "upper", "effort", "velocity"))
-        if lower > upper:
-            self.fail(where, f"limit lower={lower} > upper={upper}", (lower, upper))
-        if effort < 0 or velocity < 0:
-            self.fail(where, f"limit effort={effort} and velocity={velocity} must be >= 0", (effort, velocity))
+            self.fail(where, f"<axis xyz=\"{_show(axis_el.get('xyz'))}\"> is zero; expected a direction",
+                      axis.tolist())
+        ET.SubElement(out_joint, "axis", xyz=_nums(axis / norm))
+        lower, upper, effort, velocity = self.limit(el, jtype, where, out_joint)
+        self.dynamics(el, where, out_joint)
         return JointSpec(name, jtype, ends[0], ends[1], xyz, rpy, axis / norm, lower, upper, effort, velocity)
 
+    def limit(self, el: ET.Element, jtype: str, where: str, out_joint: ET.Element) -> tuple[float, ...]:
+        limit = el.find("limit")
+        if limit is None:
+            self.fail(where, f"a {jtype} joint needs <limit lower=... upper=... effort=... velocity=...>", "limit")
+        names = ("lower", "upper", "effort", "velocity")
+        lower, upper, effort, velocity = (self.number(limit, a, where) for a in names)
+        if lower > upper:
+            self.fail(where, f"<limit lower=\"{_show(limit.get('lower'))}\" upper=\"{_show(limit.get('upper'))}\">"
+                      f": lower > upper; expected lower <= upper", (lower, upper))
+        for a, value in (("effort", effort), ("velocity", velocity)):
+            if value < 0:
+                self.fail(where, f"<limit {a}=\"{_show(limit.get(a))}\"> is negative; expected >= 0", value)
+        ET.SubElement(out_joint, "limit", {a: _num(v) for a, v in zip(names, (lower, upper, effort, velocity))})
+        return lower, upper, effort, velocity
+
+    def dynamics(self, el: ET.Element, where: str, out_joint: ET.Element) -> None:
+        dyn = el.find("dynamics")
+        if dyn is None:
+            return
+        values = {a: self.number(dyn, a, where, 0.0) for a in ("damping", "friction")}
+        for a, value in values.items():
+            if value < 0:
+                self.fail(where, f"<dynamics {a}=\"{_show(dyn.get(a))}\"> is negative; expected >= 0", value)
+        ET.SubElement(out_joint, "dynamics", {a: _num(v) for a, v in values.items()})
+
+    # structure -------------------------------------------------------------------------------
     def tree(self, links: dict[str, LinkSpec], joints: dict[str, JointSpec]) -> str:
         parent_joint: dict[str, str] = {}
         for j in joints.values():
             if j.child in parent_joint:
-                self.fail(f"link '{j.child}'", f"is the child of two joints ('{parent_joint[j.child]}' and "
-                          f"'{j.name}'); a URDF is a tree", j.child)
+                self.fail(f"link '{_show(j.child)}'", f"is the child of two joints ('{_show(parent_joint[j.child])}'"
+                          f" and '{_show(j.name)}'); a URDF is a tree", j.child)
             parent_joint[j.child] = j.name
         roots = [name for name in links if name not in parent_joint]
         if not roots:
-            self.fail("<robot>", "has no root link: every link is some joint's child, so the joints form a cycle")
+            cycle = [next(iter(links))]
+            while cycle.count(cycle[-1]) < 2:  # walk up from any link until a link repeats
+                cycle.append(joints[parent_joint[cycle[-1]]].parent)
+            cycle = cycle[cycle.index(cycle[-1]):][::-1]
+            shown = " -> ".join(f"'{_show(c)}'" for c in cycle[:8]) + (" -> ..." if len(cycle) > 8 else "")
+            self.fail("<robot>", f"has no root link: every link is some joint's child, so the joints form a "
+                      f"cycle ({shown})", cycle)
         if len(roots) > 1:
-            self.fail("<robot>", f"has {len(roots)} root links ({', '.join(roots[:5])}"
-                      f"{', ...' if len(roots) > 5 else ''}); expected one, connected to the others by joints",
-                      roots)
+            shown = ", ".join(f"'{_show(r)}'" for r in roots[:5])
+            self.fail("<robot>", f"has {len(roots)} root links ({shown}{', ...' if len(roots) > 5 else ''}); "
+                      "expected one, connected to the others by joints", roots)
         children: dict[str, list[str]] = {}
         for j in joints.values():
             children.setdefault(j.parent, []).append(j.child)
@@ -435,7 +626,7 @@ class _Reader:
                     stack.append(child)
         lost = [name for name in links if name not in reached]
         if lost:
-            self.fail(f"link '{lost[0]}'", f"is not reachable from the root link '{roots[0]}' "
+            self.fail(f"link '{_show(lost[0])}'", f"is not reachable from the root link '{_show(roots[0])}' "
                       f"({len(lost)} link(s) lost; their joints form a cycle)", lost)
         return roots[0]
 
@@ -443,27 +634,37 @@ class _Reader:
         by_parent: dict[str, list[str]] = {}
         for j in joints.values():
             by_parent.setdefault(j.parent, []).append(j.child)
-        for j in joints.values():
-            if j.type not in MOVABLE:
-                continue
-            total, stack = 0.0, [j.child]
+        subtree_mass: dict[str, float] = {}
+
+        def mass_below(link: str) -> float:  # iterative post-order: chains may be MAX_LINKS deep
+            stack = [(link, False)]
             while stack:
-                link = stack.pop()
-                total += links[link].mass
-                stack.extend(by_parent.get(link, []))
-            if total <= 0:
-                self.fail(f"joint '{j.name}'", "moves no mass (its child subtree is massless), so the mass "
-                          "matrix would be singular; give the child link an <inertial> with a mass > 0")
+                name, done = stack.pop()
+                if done:
+                    subtree_mass[name] = links[name].mass + sum(subtree_mass[c] for c in by_parent.get(name, []))
+                elif name not in subtree_mass:
+                    stack.append((name, True))
+                    stack.extend((c, False) for c in by_parent.get(name, []))
+            return subtree_mass[link]
+
+        for j in joints.values():
+            if j.type in MOVABLE and mass_below(j.child) <= 0:
+                self.fail(f"joint '{_show(j.name)}'", f"moves no mass (its child link '{_show(j.child)}' and "
+                          "everything below it are massless), so the mass matrix would be singular; give the "
+                          "child link an <inertial> with a mass > 0", j.child)
 
 
 def _find_package(start: Path, package: str) -> Path | None:
-    """The nearest folder named `package` at or above `start` (ROS's package:// lookup, offline)."""
-    for folder in (start, *start.parents):
-        if folder.name == package:
-            return folder
-        if (folder / package).is_dir():
-            return folder / package
-    return None
+    """ROS's package:// lookup, offline: the nearest folder named `package` at or above
+    `start`, else `start`'s subfolder `package` (never a sibling of an ancestor, so that
+    ``package://etc/...`` cannot reach the system's folders)."""
+    try:
+        for folder in (start, *start.parents):
+            if folder.name == package:
+                return folder
+        return start / package if (start / package).is_dir() else None
+    except OSError:  # e.g. a name too long for the file system
+        return None
 
 
 def _rpy_matrix(rpy: np.ndarray) -> np.ndarray:
