@@ -1,0 +1,420 @@
+r"""The closed-form dynamics of planar chains (the paper's Appendix A, corrected, for any n).
+
+For a chain read by :mod:`prosthand.dynamics.chain`, with link-aligned absolute
+angles psi_k = sum_{j<=k} s_j q_j + psi0_k, absolute rates w = B v (B_kj = s_j
+for j <= k, else 0) and the base parameters (ZZ_k, MX_k, MY_k) of
+:mod:`prosthand.dynamics.base_parameters`, the kinetic energy is 1/2 w^T D w with
+
+    D_kk = ZZ_k,
+    D_ij = L_i (MX_j cos(psi_j - psi_i) - MY_j sin(psi_j - psi_i))           (i < j),
+
+and the potential energy is -sum_k g . R(psi_k) (MX_k, MY_k). With
+F_ij = dD_ij/dpsi_j = -L_i (MX_j sin(psi_j - psi_i) + MY_j cos(psi_j - psi_i))
+for i < j and F_ji = -F_ij, the Christoffel symbols of D give, in the absolute
+angles, C~_ij = F_ij w_j (i != j), C~_ii = 0 (so C~ w has entries
+sum_j F_ij w_j^2, and D_dot - 2 C~ is skew-symmetric), and
+
+    G~_k = MX_k (g_x sin psi_k - g_y cos psi_k) + MY_k (g_x cos psi_k + g_y sin psi_k).
+
+Since psi is affine in q, the joint-space quantities follow by congruence:
+
+    M(q) = B^T D B,   C(q, v) = B^T C~(psi, B v) B,   G(q) = B^T G~.
+
+For the paper's thumb (2 links, psi = (q1, q1 + q2), g = (0, -g)) this is
+M11 = ZZ1 + ZZ2 + 2 L1 MX2 cos q2, C v = -L1 MX2 sin q2 (2 q1' q2' + q2'^2, -q1'^2)
+(sign convention: C v is on the left-hand side), G1 = g (MX1 cos q1 + MX2 cos(q1 + q2)).
+Everything is linear in (ZZ, MX, MY), which gives the Slotine-Li regressor
+Y(q, v, vr, ar) (base parameters) with Y pi_b = M ar + C(q, v) vr + G.
+
+The chain functions are vectorised: states (N, n) in, (N, n, n) or (N, n) out
+(a single (n,) state is treated as N = 1). :class:`ClosedFormHand` assembles the
+digits into a whole-hand backend with :class:`~prosthand.model.Hand`'s methods.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._arrays import batch, vector
+from ..errors import ChainError, InputError
+from ..model import Hand
+from . import base_parameters as bp
+from .chain import PlanarChain, planar_chains
+
+__all__ = ["mass_matrix", "coriolis_matrix", "coriolis_vector", "gravity", "slotine_li_regressor",
+           "base_parameters", "ClosedFormHand"]
+
+base_parameters = bp.base_parameters
+
+
+# ------------------------------------------------------------------------------------------------
+# Kernels on stacked arrays: L, off, s (b, n) geometry; g (b, 2); P (b, n, 3) = (ZZ, MX, MY);
+# states (b, n). b is the batch (states of one chain, or chains at one state, or both broadcast).
+# ------------------------------------------------------------------------------------------------
+
+def _upper(n: int) -> np.ndarray:
+    return np.triu(np.ones((n, n)), 1)
+
+
+def _rev_rows(x: np.ndarray) -> np.ndarray:
+    """A^T x over axis -2 (A lower-triangular ones): row m becomes sum_{i >= m} x_i."""
+    return np.cumsum(x[..., ::-1, :], axis=-2)[..., ::-1, :]
+
+
+def _congruence(x: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """B^T x B for (b, n, n) x, B = A diag(s)."""
+    y = _rev_rows(x)
+    y = np.cumsum(y[..., ::-1], axis=-1)[..., ::-1]
+    return y * s[..., :, None] * s[..., None, :]
+
+
+def _relative(psi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """cos and sin of psi_j - psi_i, (b, n, n) indexed [i, j]."""
+    phi = psi[..., None, :] - psi[..., :, None]
+    return np.cos(phi), np.sin(phi)
+
+
+def _kinetic(L, P, cos, sin):
+    """D (with its diagonal) and the antisymmetric F, (b, n, n)."""
+    n = L.shape[-1]
+    up = _upper(n)
+    mx, my = P[..., None, :, 1], P[..., None, :, 2]
+    d_up = up * L[..., :, None] * (mx * cos - my * sin)
+    f_up = -up * L[..., :, None] * (mx * sin + my * cos)
+    d = d_up + np.swapaxes(d_up, -1, -2)
+    d[..., range(n), range(n)] = P[..., 0]
+    return d, f_up - np.swapaxes(f_up, -1, -2)
+
+
+def _gravity_abs(psi, g, P):
+    """G~ (b, n): gravity torques about each link's absolute angle."""
+    gx, gy = g[..., 0:1], g[..., 1:2]
+    sn, cs = np.sin(psi), np.cos(psi)
+    return P[..., 1] * (gx * sn - gy * cs) + P[..., 2] * (gx * cs + gy * sn)
+
+
+def _mass(L, off, s, P, q):
+    psi = np.cumsum(s * q, axis=-1) + off
+    d, _ = _kinetic(L, P, *_relative(psi))
+    return _congruence(d, s)
+
+
+def _coriolis(L, off, s, P, q, v):
+    psi = np.cumsum(s * q, axis=-1) + off
+    _, f = _kinetic(L, P, *_relative(psi))
+    w = np.cumsum(s * v, axis=-1)
+    return _congruence(f * w[..., None, :], s)
+
+
+def _gravity(off, s, g, P, q):
+    psi = np.cumsum(s * q, axis=-1) + off
+    return s * np.cumsum(_gravity_abs(psi, g, P)[..., ::-1], axis=-1)[..., ::-1]
+
+
+def _regressor(L, off, s, g, q, v, vr, ar):
+    """Slotine-Li regressor (b, n, 3 n), columns (ZZ_1, MX_1, MY_1, ZZ_2, ...)."""
+    n = q.shape[-1]
+    psi = np.cumsum(s * q, axis=-1) + off
+    w, wr, alpha = np.cumsum(s * v, axis=-1), np.cumsum(s * vr, axis=-1), np.cumsum(s * ar, axis=-1)
+    ww = w * wr
+    cos, sin = _relative(psi)
+    up = _upper(n)
+    lu = up * L[..., :, None]
+    a_j, ww_j = alpha[..., None, :], ww[..., None, :]
+    y_mx = lu * (cos * a_j - sin * ww_j)  # rows i < j
+    y_my = -lu * (sin * a_j + cos * ww_j)
+    la, lw = (L * alpha)[..., :, None], (L * ww)[..., :, None]
+    gx, gy = g[..., 0:1], g[..., 1:2]
+    sn, cs = np.sin(psi), np.cos(psi)
+    diag = range(n), range(n)
+    y_mx[(...,) + tuple(diag)] = (up * (la * cos + lw * sin)).sum(axis=-2) + gx * sn - gy * cs
+    y_my[(...,) + tuple(diag)] = (up * (lw * cos - la * sin)).sum(axis=-2) + gx * cs + gy * sn
+    y_zz = np.zeros_like(y_mx)
+    y_zz[(...,) + tuple(diag)] = alpha
+    y = np.stack([y_zz, y_mx, y_my], axis=-1)  # (b, n, n, 3)
+    y = s[..., :, None, None] * np.cumsum(y[..., ::-1, :, :], axis=-3)[..., ::-1, :, :]
+    return y.reshape(y.shape[:-2] + (3 * n,))
+
+
+# ------------------------------------------------------------------------------------------------
+# One chain, many states
+# ------------------------------------------------------------------------------------------------
+
+def _geometry(chain: PlanarChain):
+    return (chain.link_lengths[None, :], chain.link_offsets[None, :], chain.joint_signs[None, :],
+            chain.gravity[None, :])
+
+
+def _params(chain: PlanarChain, base) -> np.ndarray:
+    """(1, n, 3) per-link parameters: the chain's own, or those of a (2n,) or (3n,) base vector."""
+    if base is None:
+        return bp.link_parameters(chain)[None]
+    base = np.asarray(base, dtype=float)
+    if base.shape not in ((2 * chain.n,), (3 * chain.n,)):
+        raise InputError("base", f"expected {2 * chain.n} or {3 * chain.n} base parameters for digit "
+                         f"'{chain.digit}', got shape {base.shape}", base)
+    vector("base", base, base.size)
+    return bp.unpack(base, chain.n, base.size // chain.n)[None]
+
+
+def mass_matrix(chain: PlanarChain, q, base=None) -> np.ndarray:
+    """Joint-space inertia matrices M(q) of `chain`.
+
+    Args:
+        chain: The planar chain.
+        q: (N, n) joint angles, rad (or (n,)).
+        base: Optional (2n,) or (3n,) base parameters (default: the chain's own).
+
+    Returns:
+        (N, n, n) symmetric positive definite matrices, kg m^2.
+    """
+    q = batch("q", q, chain.n)
+    L, off, s, _ = _geometry(chain)
+    return _mass(L, off, s, _params(chain, base), q)
+
+
+def coriolis_matrix(chain: PlanarChain, q, v, base=None) -> np.ndarray:
+    """Christoffel Coriolis matrices C(q, v), (N, n, n), N m s/rad; q, v (N, n) in rad, rad/s.
+
+    M_dot - 2 C is skew-symmetric, and C(q, v) w is symmetric in (v, w).
+    """
+    q, v = batch("q", q, chain.n), batch("v", v, chain.n)
+    L, off, s, _ = _geometry(chain)
+    return _coriolis(L, off, s, _params(chain, base), q, v)
+
+
+def coriolis_vector(chain: PlanarChain, q, v, base=None) -> np.ndarray:
+    """Coriolis and centrifugal torques c = C(q, v) v, (N, n), N m; q, v (N, n) in rad, rad/s."""
+    q, v = batch("q", q, chain.n), batch("v", v, chain.n)
+    L, off, s, _ = _geometry(chain)
+    return np.einsum("bij,bj->bi", _coriolis(L, off, s, _params(chain, base), q, v), v)
+
+
+def gravity(chain: PlanarChain, q, base=None) -> np.ndarray:
+    """Generalised gravity G(q), (N, n), N m; q (N, n) in rad."""
+    q = batch("q", q, chain.n)
+    _, off, s, g = _geometry(chain)
+    return _gravity(off, s, g, _params(chain, base), q)
+
+
+def slotine_li_regressor(chain: PlanarChain, q, v, vr, ar, lateral: bool | None = None) -> np.ndarray:
+    """Slotine-Li regressor in base parameters, (N, n, nb).
+
+    ``Y @ base_parameters(chain, lateral)`` equals M(q) ar + C(q, v) vr + G(q).
+
+    Args:
+        chain: The planar chain.
+        q, v: (N, n) joint angles (rad) and velocities (rad/s).
+        vr, ar: (N, n) reference velocities (rad/s) and accelerations (rad/s^2).
+        lateral: Include MY_kR (3 per link); None decides from the chain.
+    """
+    q, v = batch("q", q, chain.n), batch("v", v, chain.n)
+    vr, ar = batch("vr", vr, chain.n), batch("ar", ar, chain.n)
+    p = bp.per_link(chain, lateral)
+    L, off, s, g = _geometry(chain)
+    y = _regressor(L, off, s, g, q, v, vr, ar)
+    return y.reshape(y.shape[:-1] + (chain.n, 3))[..., :p].reshape(y.shape[:-1] + (chain.n * p,))
+
+
+# ------------------------------------------------------------------------------------------------
+# The whole hand
+# ------------------------------------------------------------------------------------------------
+
+class ClosedFormHand:
+    """The closed-form backend: every digit of a :class:`~prosthand.model.Hand` as a planar chain.
+
+    It has the Hand's query methods with the same shapes (single states, (nv,) in),
+    computed from the closed form of each digit and assembled block-diagonally,
+    and its parameters are the base parameters (see
+    :mod:`prosthand.dynamics.base_parameters`), digit by digit in ``digits`` order.
+
+    Args:
+        hand: The loaded hand; every joint must belong to a planar digit.
+        lateral: None: 3 parameters per link (with MY_kR) if some centre of mass is off
+            its link axis, else 2 (28 for the paper's hand); True: always 3; False: 2
+            (refused if a centre of mass is off its axis).
+        base: Optional (n_parameters,) base vector to use instead of the hand's
+            (see :meth:`with_parameters`).
+
+    Raises:
+        ChainError: A digit is not planar, or the digits do not cover every joint.
+    """
+
+    def __init__(self, hand: Hand, lateral: bool | None = None, *, base=None) -> None:
+        self.hand = hand
+        self.chains = planar_chains(hand)
+        covered = sorted(i for c in self.chains.values() for i in c.joint_indices)
+        if covered != list(range(hand.nv)):
+            raise ChainError(f"{hand.urdf_path}: the digits cover joints {covered}, not all of 0..{hand.nv - 1}")
+        if lateral is None:
+            lateral = any(bp.needs_lateral(c) for c in self.chains.values())
+        self.lateral = bool(lateral)
+        self.per_link = 3 if self.lateral else 2
+        for c in self.chains.values():
+            bp.per_link(c, self.lateral)  # refuses lateral=False with an off-axis centre of mass
+        self.nq = self.nv = hand.nv
+        self.joint_names = list(hand.joint_names)
+        self.digits = dict(hand.digits)
+        self._names = [name for c in self.chains.values() for name in bp.base_parameter_names(c, self.lateral)]
+        self._setup_stack()
+        true = np.concatenate([bp.base_parameters(c, self.lateral) for c in self.chains.values()])
+        self._base = true if base is None else vector("base", base, true.size)
+        self._base.setflags(write=False)
+        self._stack_params = self._stacked_parameters(self._base)
+
+    def _setup_stack(self) -> None:
+        """Pad every chain to the longest one (massless links of zero length, index nv of an
+        extended state) so that all digits are evaluated in one stacked kernel call."""
+        chains = list(self.chains.values())
+        n_max, p, nv = max(c.n for c in chains), self.per_link, self.nv
+        k = len(chains)
+        self._n_max = n_max
+        self._idx = np.full((k, n_max), nv)
+        self._L, self._off = np.zeros((k, n_max)), np.zeros((k, n_max))
+        self._s, self._g = np.ones((k, n_max)), np.array([c.gravity for c in chains])
+        self._valid = np.zeros((k, n_max), dtype=bool)
+        col0, cols = 0, np.zeros((k, n_max), dtype=int)
+        for a, c in enumerate(chains):
+            n = c.n
+            self._idx[a, :n] = c.joint_indices
+            self._L[a, :n], self._off[a, :n], self._s[a, :n] = c.link_lengths, c.link_offsets, c.joint_signs
+            self._valid[a, :n] = True
+            cols[a, :n] = col0 + p * np.arange(n)
+            col0 += p * n
+        self._nb = col0
+        # Flat scatter maps: stacked (k, n_max, n_max) -> (nv, nv), stacked (k, n_max, 3 n_max) -> (nv, nb).
+        a_idx, r_idx, c_idx = np.nonzero(self._valid[:, :, None] & self._valid[:, None, :])
+        self._mm_src = np.ravel_multi_index((a_idx, r_idx, c_idx), (k, n_max, n_max))
+        self._mm_dst = np.ravel_multi_index((self._idx[a_idx, r_idx], self._idx[a_idx, c_idx]), (nv, nv))
+        a_idx, r_idx, l_idx, t_idx = np.nonzero(self._valid[:, :, None, None] & self._valid[:, None, :, None]
+                                               & (np.arange(3) < p)[None, None, None, :])
+        self._y_src = np.ravel_multi_index((a_idx, r_idx, l_idx, t_idx), (k, n_max, n_max, 3))
+        self._y_dst = np.ravel_multi_index((self._idx[a_idx, r_idx], cols[a_idx, l_idx] + t_idx), (nv, self._nb))
+        self._vec_dst = self._idx[self._valid]
+
+    def _stacked_parameters(self, base: np.ndarray) -> np.ndarray:
+        out = np.zeros((len(self.chains), self._n_max, 3))
+        start = 0
+        for a, c in enumerate(self.chains.values()):
+            size = self.per_link * c.n
+            out[a, :c.n] = bp.unpack(base[start:start + size], c.n, self.per_link)
+            start += size
+        return out
+
+    def _gather(self, x: np.ndarray) -> np.ndarray:
+        return np.append(x, 0.0)[self._idx]
+
+    def _scatter_matrix(self, stacked: np.ndarray) -> np.ndarray:
+        out = np.zeros(self.nv * self.nv)
+        out[self._mm_dst] = stacked.reshape(-1)[self._mm_src]
+        return out.reshape(self.nv, self.nv)
+
+    def _scatter_vector(self, stacked: np.ndarray) -> np.ndarray:
+        out = np.empty(self.nv)
+        out[self._vec_dst] = stacked[self._valid]
+        return out
+
+    # parameters ---------------------------------------------------------------------------------
+    @property
+    def n_parameters(self) -> int:
+        """Number of base parameters, nb (28 for the paper's hand)."""
+        return self._nb
+
+    def parameters(self) -> np.ndarray:
+        """(nb,) the base parameter vector this backend computes with (the hand's true one by default)."""
+        return self._base.copy()
+
+    def parameter_names(self) -> list[str]:
+        """The nb parameter names, e.g. ``"index.ZZ1R"`` (kg m^2) or ``"index.MX1R"`` (kg m)."""
+        return list(self._names)
+
+    def base_map(self) -> np.ndarray:
+        """(nb, 10 nv) K: ``K @ hand.parameters()`` is the base vector of the standard parameters.
+
+        For every standard pi whose bodies keep their centres of mass on the link axes
+        (any pi when ``lateral``), ``slotine_li_regressor(...) @ (K @ pi)`` equals
+        ``hand.slotine_li_regressor(...) @ pi``.
+        """
+        out = np.zeros((self._nb, 10 * self.nv))
+        row = 0
+        for c in self.chains.values():
+            block = bp.base_map(c, self.lateral)
+            cols = np.concatenate([np.arange(10 * j, 10 * j + 10) for j in c.joint_indices])
+            out[row:row + block.shape[0], cols] = block
+            row += block.shape[0]
+        return out
+
+    def with_parameters(self, base) -> "ClosedFormHand":
+        """A new ClosedFormHand computing with the (nb,) base vector `base` (same chains)."""
+        return ClosedFormHand(self.hand, self.lateral, base=base)
+
+    # dynamics -------------------------------------------------------------------------------------
+    def _check(self, **arrays) -> list[np.ndarray]:
+        return [vector(name, x, self.nv) for name, x in arrays.items()]
+
+    def _mass(self, q: np.ndarray) -> np.ndarray:
+        return _mass(self._L, self._off, self._s, self._stack_params, self._gather(q))
+
+    def mass_matrix(self, q) -> np.ndarray:
+        """M(q), (nv, nv), kg m^2, block-diagonal over the digits; q (nv,) rad."""
+        (q,) = self._check(q=q)
+        return self._scatter_matrix(self._mass(q))
+
+    def coriolis_matrix(self, q, v) -> np.ndarray:
+        """Christoffel C(q, v), (nv, nv), N m s/rad; q (nv,) rad, v (nv,) rad/s."""
+        q, v = self._check(q=q, v=v)
+        return self._scatter_matrix(_coriolis(self._L, self._off, self._s, self._stack_params,
+                                              self._gather(q), self._gather(v)))
+
+    def gravity(self, q) -> np.ndarray:
+        """G(q), (nv,), N m."""
+        (q,) = self._check(q=q)
+        return self._scatter_vector(_gravity(self._off, self._s, self._g, self._stack_params, self._gather(q)))
+
+    def nonlinear_effects(self, q, v) -> np.ndarray:
+        """C(q, v) v + G(q), (nv,), N m."""
+        q, v = self._check(q=q, v=v)
+        return self._nle(q, v)
+
+    def _nle(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        qs, vs = self._gather(q), self._gather(v)
+        c = np.einsum("bij,bj->bi", _coriolis(self._L, self._off, self._s, self._stack_params, qs, vs), vs)
+        return self._scatter_vector(c + _gravity(self._off, self._s, self._g, self._stack_params, qs))
+
+    def inverse_dynamics(self, q, v, a) -> np.ndarray:
+        """tau = M(q) a + C(q, v) v + G(q), (nv,), N m; a (nv,) rad/s^2."""
+        q, v, a = self._check(q=q, v=v, a=a)
+        m = self._mass(q)
+        return self._scatter_vector(np.einsum("bij,bj->bi", m, self._gather(a))) + self._nle(q, v)
+
+    def forward_dynamics(self, q, v, tau) -> np.ndarray:
+        """a = M(q)^-1 (tau - C(q, v) v - G(q)), (nv,), rad/s^2; tau (nv,) N m."""
+        q, v, tau = self._check(q=q, v=v, tau=tau)
+        m = self._mass(q)
+        m[~self._valid] = 0.0
+        pad = np.nonzero(~self._valid)
+        m[pad[0], pad[1], pad[1]] = 1.0  # the padding links get a unit inertia and zero torque
+        rhs = self._gather(tau - self._nle(q, v))
+        return self._scatter_vector(np.linalg.solve(m, rhs[..., None])[..., 0])
+
+    def slotine_li_regressor(self, q, v, vr, ar) -> np.ndarray:
+        """Slotine-Li regressor (nv, nb): ``Y @ parameters() == M(q) ar + C(q, v) vr + G(q)``.
+
+        Args:
+            q, v: (nv,) joint angles (rad) and velocities (rad/s).
+            vr, ar: (nv,) reference velocities (rad/s) and accelerations (rad/s^2).
+        """
+        q, v, vr, ar = self._check(q=q, v=v, vr=vr, ar=ar)
+        return self.slotine_li_unchecked(q, v, vr, ar)
+
+    def slotine_li_unchecked(self, q: np.ndarray, v: np.ndarray, vr: np.ndarray, ar: np.ndarray) -> np.ndarray:
+        """:meth:`slotine_li_regressor` without the argument checks (one stacked call for all digits)."""
+        y = _regressor(self._L, self._off, self._s, self._g, self._gather(q), self._gather(v),
+                       self._gather(vr), self._gather(ar))
+        out = np.zeros(self.nv * self._nb)
+        out[self._y_dst] = y.reshape(-1)[self._y_src]
+        return out.reshape(self.nv, self._nb)
+
+    def __repr__(self) -> str:
+        return (f"ClosedFormHand({self.hand.urdf_path!r}, digits={list(self.digits)}, "
+                f"n_parameters={self._nb}, lateral={self.lateral})")
