@@ -220,6 +220,104 @@ def slotine_li_regressor(chain: PlanarChain, q, v, vr, ar, lateral: bool | None 
 # The whole hand
 # ------------------------------------------------------------------------------------------------
 
+class _StackedRegressor:
+    """The whole hand's Slotine-Li regressor as one sparse linear map of a few trigonometric features.
+
+    Before the congruence B^T, every entry of the regressor is a sum of terms
+    ``coefficient * feature`` with constant coefficients (L_i, g, 1) and the features
+    ``cos|sin(psi_j - psi_i) * (alpha_r|w wr)_(i|j)``, ``cos|sin psi_j`` and ``alpha_r_j``; B^T
+    only sums rows with signs. So Y is a sum over precomputed (entry, feature,
+    coefficient) triplets, one ``np.bincount``: a dozen numpy calls for all the digits
+    at once (chains stacked, padded to the longest with sign-0 links), instead of a
+    few hundred small-array operations.
+    """
+
+    def __init__(self, chains: list[PlanarChain], nv: int, p: int) -> None:
+        k, n = len(chains), max(c.n for c in chains)
+        first, second = np.triu_indices(n, 1)  # pairs (i, j), i < j
+        npair = first.size
+        self.nv, self.k, self.n, self.npair = nv, k, n, npair
+        offsets = np.zeros((k, n))  # padding links: no joint, zero angle
+        for a, c in enumerate(chains):
+            offsets[a, :c.n] = c.link_offsets
+        # state_map: concat(q, v, vr, ar) @ state_map = (angles, w, wr, alpha_r), with the absolute rates
+        # w = B v (per chain, padded) and angles = (psi_j - psi_i per pair, the same - pi/2, psi_j, psi_j - pi/2)
+        # minus psi0, so that one cos gives the cosines and sines of the relative and absolute link angles.
+        absolute = np.zeros((nv, k, n))  # q -> psi - psi0: gather, signs and cumulative sum
+        for a, c in enumerate(chains):
+            for j in range(c.n):
+                absolute[np.asarray(c.joint_indices[:j + 1]), a, j] = c.joint_signs[:j + 1]
+        diff = np.zeros((n, npair))
+        diff[second, np.arange(npair)], diff[first, np.arange(npair)] = 1.0, -1.0
+        angle_map = np.hstack([diff, diff, np.eye(n), np.eye(n)])
+        quarter = np.concatenate([np.zeros(npair), np.full(npair, -np.pi / 2), np.zeros(n), np.full(n, -np.pi / 2)])
+        self.angle_shift = (offsets @ angle_map + quarter).reshape(-1)
+        width = angle_map.shape[1]
+        self.n_angles = k * width
+        self.state_map = np.zeros((4 * nv, k * width + 3 * k * n))
+        self.state_map[:nv, :k * width] = np.einsum("zaj,jc->zac", absolute, angle_map).reshape(nv, -1)
+        for block in range(3):
+            rows = slice((block + 1) * nv, (block + 2) * nv)
+            self.state_map[rows, k * width + block * k * n:k * width + (block + 1) * k * n] = absolute.reshape(nv, -1)
+        # rates = concat(alpha_r, w wr) @ rate_map: (alpha_i, alpha_j, ww_i, ww_j) per pair.
+        self.rate_map = np.zeros((2 * n, 4 * npair))
+        for r, (kind, end) in enumerate(((0, first), (0, second), (1, first), (1, second))):
+            self.rate_map[kind * n + end, r * npair + np.arange(npair)] = 1.0
+
+        def pair_feature(trig: int, rate: int, a: int, pair: int) -> int:  # trig 0 cos, 1 sin; rate as above
+            return ((a * 2 + trig) * 4 + rate) * npair + pair
+
+        def link_feature(trig: int, a: int, j: int) -> int:  # trig 0 cos psi_j, 1 sin psi_j, 2 alpha_r_j
+            return 8 * k * npair + (a * 2 + trig) * n + j if trig < 2 else 8 * k * npair + 2 * k * n + a * n + j
+
+        rows, feats, coefs = [], [], []
+        col0 = 0
+        for a, c in enumerate(chains):
+            length, (gx, gy) = c.link_lengths, c.gravity
+
+            def add(row: int, link: int, kind: int, feature: int, coef: float) -> None:
+                if kind < p and coef != 0.0:
+                    for m in range(row + 1):  # B^T: row m collects the rows r >= m, times s_m
+                        rows.append(c.joint_indices[m])
+                        feats.append(feature)
+                        coefs.append((col0 + p * link + kind, coef * c.joint_signs[m]))
+
+            for pair, (i, j) in enumerate(zip(first, second)):
+                if j >= c.n:
+                    continue
+                li = length[i]
+                add(i, j, 1, pair_feature(0, 1, a, pair), li)  # MX_j in row i: L_i cos alpha_j
+                add(i, j, 1, pair_feature(1, 3, a, pair), -li)  # - L_i sin ww_j
+                add(i, j, 2, pair_feature(1, 1, a, pair), -li)  # MY_j in row i
+                add(i, j, 2, pair_feature(0, 3, a, pair), -li)
+                add(j, j, 1, pair_feature(0, 0, a, pair), li)  # MX_j in row j: L_i cos alpha_i
+                add(j, j, 1, pair_feature(1, 2, a, pair), li)  # + L_i sin ww_i
+                add(j, j, 2, pair_feature(1, 0, a, pair), -li)  # MY_j in row j
+                add(j, j, 2, pair_feature(0, 2, a, pair), li)
+            for j in range(c.n):  # gravity and ZZ
+                add(j, j, 1, link_feature(1, a, j), gx)
+                add(j, j, 1, link_feature(0, a, j), -gy)
+                add(j, j, 2, link_feature(0, a, j), gx)
+                add(j, j, 2, link_feature(1, a, j), gy)
+                add(j, j, 0, link_feature(2, a, j), 1.0)
+            col0 += p * c.n
+        self.nb = col0
+        self.dst = np.array([r * col0 + col for r, (col, _) in zip(rows, coefs)], dtype=int)
+        self.src = np.array(feats, dtype=int)
+        self.coef = np.array([coef for _, coef in coefs])
+
+    def __call__(self, q: np.ndarray, v: np.ndarray, vr: np.ndarray, ar: np.ndarray) -> np.ndarray:
+        k, n, npair = self.k, self.n, self.npair
+        y = np.concatenate((q, v, vr, ar)) @ self.state_map
+        trig = np.cos(y[:self.n_angles] + self.angle_shift).reshape(k, -1)  # (k, 2 P + 2 n)
+        w, wr, alpha = y[self.n_angles:].reshape(3, k, n)
+        rates = np.concatenate((alpha, w * wr), axis=1) @ self.rate_map  # (k, 4 P)
+        products = trig[:, :2 * npair].reshape(k, 2, 1, npair) * rates.reshape(k, 1, 4, npair)
+        f = np.concatenate((products.reshape(-1), trig[:, 2 * npair:].reshape(-1), alpha.reshape(-1)))
+        return np.bincount(self.dst, weights=self.coef * f[self.src], minlength=self.nv * self.nb).reshape(
+            self.nv, self.nb)
+
+
 class ClosedFormHand:
     """The closed-form backend: every digit of a :class:`~prosthand.model.Hand` as a planar chain.
 
@@ -263,34 +361,26 @@ class ClosedFormHand:
         self._stack_params = self._stacked_parameters(self._base)
 
     def _setup_stack(self) -> None:
-        """Pad every chain to the longest one (massless links of zero length, index nv of an
-        extended state) so that all digits are evaluated in one stacked kernel call."""
+        """Pad every chain to the longest one (massless links of zero length reading index nv of
+        an extended state) so that all digits are evaluated in one stacked kernel call."""
         chains = list(self.chains.values())
-        n_max, p, nv = max(c.n for c in chains), self.per_link, self.nv
-        k = len(chains)
+        n_max, nv, k = max(c.n for c in chains), self.nv, len(chains)
         self._n_max = n_max
         self._idx = np.full((k, n_max), nv)
         self._L, self._off = np.zeros((k, n_max)), np.zeros((k, n_max))
         self._s, self._g = np.ones((k, n_max)), np.array([c.gravity for c in chains])
         self._valid = np.zeros((k, n_max), dtype=bool)
-        col0, cols = 0, np.zeros((k, n_max), dtype=int)
         for a, c in enumerate(chains):
-            n = c.n
-            self._idx[a, :n] = c.joint_indices
-            self._L[a, :n], self._off[a, :n], self._s[a, :n] = c.link_lengths, c.link_offsets, c.joint_signs
-            self._valid[a, :n] = True
-            cols[a, :n] = col0 + p * np.arange(n)
-            col0 += p * n
-        self._nb = col0
-        # Flat scatter maps: stacked (k, n_max, n_max) -> (nv, nv), stacked (k, n_max, 3 n_max) -> (nv, nb).
+            self._idx[a, :c.n] = c.joint_indices
+            self._L[a, :c.n], self._off[a, :c.n], self._s[a, :c.n] = c.link_lengths, c.link_offsets, c.joint_signs
+            self._valid[a, :c.n] = True
+        # Flat scatter map of the stacked (k, n_max, n_max) blocks into (nv, nv).
         a_idx, r_idx, c_idx = np.nonzero(self._valid[:, :, None] & self._valid[:, None, :])
         self._mm_src = np.ravel_multi_index((a_idx, r_idx, c_idx), (k, n_max, n_max))
         self._mm_dst = np.ravel_multi_index((self._idx[a_idx, r_idx], self._idx[a_idx, c_idx]), (nv, nv))
-        a_idx, r_idx, l_idx, t_idx = np.nonzero(self._valid[:, :, None, None] & self._valid[:, None, :, None]
-                                               & (np.arange(3) < p)[None, None, None, :])
-        self._y_src = np.ravel_multi_index((a_idx, r_idx, l_idx, t_idx), (k, n_max, n_max, 3))
-        self._y_dst = np.ravel_multi_index((self._idx[a_idx, r_idx], cols[a_idx, l_idx] + t_idx), (nv, self._nb))
         self._vec_dst = self._idx[self._valid]
+        self._regressor = _StackedRegressor(chains, nv, self.per_link)
+        self._nb = self._regressor.nb
 
     def _stacked_parameters(self, base: np.ndarray) -> np.ndarray:
         out = np.zeros((len(self.chains), self._n_max, 3))
@@ -408,12 +498,9 @@ class ClosedFormHand:
         return self.slotine_li_unchecked(q, v, vr, ar)
 
     def slotine_li_unchecked(self, q: np.ndarray, v: np.ndarray, vr: np.ndarray, ar: np.ndarray) -> np.ndarray:
-        """:meth:`slotine_li_regressor` without the argument checks (one stacked call for all digits)."""
-        y = _regressor(self._L, self._off, self._s, self._g, self._gather(q), self._gather(v),
-                       self._gather(vr), self._gather(ar))
-        out = np.zeros(self.nv * self._nb)
-        out[self._y_dst] = y.reshape(-1)[self._y_src]
-        return out.reshape(self.nv, self._nb)
+        """:meth:`slotine_li_regressor` without the argument checks: (nv,) float arrays in, for
+        inner loops (all digits in one sparse evaluation, see ``_StackedRegressor``)."""
+        return self._regressor(q, v, vr, ar)
 
     def __repr__(self) -> str:
         return (f"ClosedFormHand({self.hand.urdf_path!r}, digits={list(self.digits)}, "
