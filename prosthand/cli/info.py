@@ -20,12 +20,20 @@ def add_parser(sub) -> None:
 
 
 def describe(hand: Hand) -> dict:
-    """The JSON description of `hand` (SI units, radians; inertia about the CoM in the link frame)."""
+    """The JSON description of `hand`, SI units and radians.
+
+    ``bodies`` has one entry per joint: the link it moves (with any links fixed to
+    that link, as Pinocchio merges them), its mass (kg), centre of mass (m) and
+    inertia about the centre of mass (kg m^2), both in the link's frame, and its
+    length (m, to the next joint or the fingertip frame). ``total_mass`` is the
+    mass of every link in the URDF, ``moving_mass`` that of the bodies (links fixed
+    to the root, such as a palm, do not move and are not part of the dynamics).
+    """
     lengths = hand.link_lengths()
-    bodies, total = [], 0.0
+    bodies, moving = [], 0.0
     for i, name in enumerate(hand.body_names):
         inertia = hand.model.inertias[i + 1]
-        total += inertia.mass
+        moving += inertia.mass
         bodies.append({"name": name, "joint": hand.joint_names[i], "mass": float(inertia.mass),
                        "com": np.asarray(inertia.lever).tolist(),
                        "inertia": np.asarray(inertia.inertia).tolist(), "length": lengths[name]})
@@ -36,7 +44,8 @@ def describe(hand: Hand) -> dict:
     return {"urdf": hand.urdf_path, "nq": hand.nq, "nv": hand.nv, "joint_names": hand.joint_names,
             "digits": {d: [hand.joint_names[i] for i in idx] for d, idx in hand.digits.items()},
             "fingertip_frames": hand.fingertip_frames, "gravity": hand.gravity_vector.tolist(),
-            "joints": joints, "bodies": bodies, "total_mass": float(total)}
+            "joints": joints, "bodies": bodies, "moving_mass": float(moving),
+            "total_mass": float(sum(link.mass for link in hand.description.links.values()))}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -45,7 +54,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(info, indent=2))
         return 0
-    print(f"{info['urdf']}\n{hand.nq} joints in {len(hand.digits)} digits; gravity "
+    digits = len(hand.digits)
+    print(f"{info['urdf']}\n{hand.nq} joint{'s' * (hand.nq != 1)} in {digits} digit{'s' * (digits != 1)}; gravity "
           f"{np.array2string(hand.gravity_vector, precision=3)} m/s^2\n")
     print(f"{'digit':<10}{'joint':<14}{'limits':<24}{'effort':>10}{'velocity':>12}")
     for i in (i for idx in hand.digits.values() for i in idx):
@@ -58,5 +68,6 @@ def run(args: argparse.Namespace) -> int:
         com = ", ".join(f"{c:.4g}" for c in b["com"])
         moments = ", ".join(f"{b['inertia'][k][k]:.4e}" for k in range(3))
         print(f"{b['name']:<18}{b['length']:>10.4g}{b['mass']:>11.6f}  ({com}){'':<{max(0, 26 - len(com))}}{moments}")
-    print(f"\ntotal moving mass {info['total_mass']:.6f} kg (the fixed root link is not part of the dynamics)")
+    print(f"\nmoving mass {info['moving_mass']:.6f} kg, total mass {info['total_mass']:.6f} kg (links fixed to "
+          "the root do not move and are not part of the dynamics)")
     return 0

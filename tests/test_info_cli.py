@@ -1,0 +1,125 @@
+"""``prosthand info``: the hand's description, as text and JSON, from a subprocess.
+
+The expected numbers come from REFERENCE.md (Table 1 lengths, the paper's limits, the
+chosen radius and density) and, for the double pendulum, from yourdfpy's reading of
+the file; none is read from prosthand.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yourdfpy
+
+from conftest import ALLEGRO, DOUBLE_PENDULUM
+from test_hand import DENSITY, LENGTHS, RADIUS  # REFERENCE.md's numbers, written once for the tests
+
+TIMEOUT = 60  # s, a hang guard
+JOINTS = {"thumb": ("mcp", "ip"), **{f: ("mcp", "pip", "dip") for f in ("index", "middle", "ring", "little")}}
+LIMITS_DEG = {"thumb": ((0, 90), (-80, 0)), **{f: ((0, 90), (0, 110), (0, 80)) for f in ("index", "middle", "ring",
+                                                                                         "little")}}
+
+
+def info(*args: str) -> subprocess.CompletedProcess:
+    script = Path(sys.executable).with_name("prosthand")
+    command = [str(script)] if script.is_file() else [sys.executable, "-m", "prosthand"]
+    return subprocess.run([*command, "info", *args], capture_output=True, text=True, timeout=TIMEOUT)
+
+
+@pytest.fixture(scope="module")
+def described() -> dict:
+    run = info("--json")
+    assert run.returncode == 0 and run.stderr == "", run.stderr
+    return json.loads(run.stdout)
+
+
+def test_json_describes_14_joints_in_5_digits(described):
+    assert {"nq", "nv", "joint_names", "digits", "bodies", "total_mass"} <= set(described)
+    assert described["nq"] == described["nv"] == 14 and len(described["joint_names"]) == 14
+    assert described["digits"] == {d: [f"{d}_{j}" for j in joints] for d, joints in JOINTS.items()}
+    assert sorted(described["joint_names"]) == sorted(n for names in described["digits"].values() for n in names)
+    limits = {j["name"]: (j["lower"], j["upper"]) for j in described["joints"]}
+    for digit, joints in JOINTS.items():
+        for joint, (lo, hi) in zip(joints, LIMITS_DEG[digit]):
+            np.testing.assert_allclose(np.degrees(limits[f"{digit}_{joint}"]), (lo, hi), atol=1e-12)
+
+
+def test_json_masses_lengths_and_inertias(described):
+    bodies = {b["name"]: b for b in described["bodies"]}
+    assert len(bodies) == 14
+    total = 0.0
+    for digit, lengths in LENGTHS.items():
+        links = ("proximal", "distal") if digit == "thumb" else ("proximal", "middle", "distal")
+        for link, length in zip(links, lengths):
+            body = bodies[f"{digit}_{link}"]
+            mass = DENSITY * math.pi * RADIUS**2 * length
+            transverse = mass * RADIUS**2 / 4 + mass * length**2 / 12
+            total += mass
+            assert math.isclose(body["mass"], mass, rel_tol=1e-14)
+            assert math.isclose(body["length"], length, rel_tol=1e-14)
+            np.testing.assert_allclose(body["com"], [length / 2, 0, 0], rtol=0, atol=1e-17)
+            np.testing.assert_allclose(body["inertia"], np.diag([mass * RADIUS**2 / 2, transverse, transverse]),
+                                       rtol=1e-14, atol=1e-22)
+    assert math.isclose(described["total_mass"], total, rel_tol=1e-14)
+    assert math.isclose(described["total_mass"], 10 * 0.014577 + 4 * 0.010933, rel_tol=1e-4)  # REFERENCE, rounded
+
+
+def test_text_shows_limits_in_degrees_and_the_masses():
+    run = info()
+    assert run.returncode == 0 and run.stderr == ""
+    lines = run.stdout.splitlines()
+    assert "14 joints in 5 digits" in lines[1]
+    thumb_ip = next(line for line in lines if line.startswith("thumb") and "thumb_ip" in line)
+    assert "[-80.0, 0.0] deg" in thumb_ip
+    index_pip = next(line for line in lines if "index_pip" in line)
+    assert "[0.0, 110.0] deg" in index_pip
+    little_distal = next(line for line in lines if line.startswith("little_distal"))
+    assert "0.03" in little_distal and "0.010933" in little_distal
+    assert "total mass 0.189501 kg" in run.stdout
+
+
+def test_json_of_the_double_pendulum():
+    run = info("--urdf", str(DOUBLE_PENDULUM), "--json")
+    assert run.returncode == 0 and run.stderr == ""
+    described = json.loads(run.stdout)
+    robot = yourdfpy.URDF.load(str(DOUBLE_PENDULUM), load_meshes=False, build_scene_graph=False).robot
+    masses = {link.name: (link.inertial.mass if link.inertial else 0.0) for link in robot.links}
+    assert described["nq"] == described["nv"] == 2
+    assert described["joint_names"] == ["joint1", "joint2"]
+    assert described["digits"] == {"joint": ["joint1", "joint2"]}
+    assert [(b["name"], b["mass"]) for b in described["bodies"]] == [("link1", masses["link1"]),
+                                                                     ("link2", masses["link2"])]
+    assert math.isclose(described["total_mass"], sum(masses.values()), rel_tol=1e-14)
+    assert math.isclose(described["moving_mass"], masses["link1"] + masses["link2"], rel_tol=1e-14)
+    com = {link.name: link.inertial.origin[:3, 3].tolist() for link in robot.links if link.inertial}
+    assert [b["com"] for b in described["bodies"]] == [com["link1"], com["link2"]]
+
+
+def test_bad_urdf_gives_one_line_and_status_2():
+    bad = Path(__file__).with_name("bad_urdfs") / "negative_mass.urdf"
+    run = info("--urdf", str(bad), "--json")
+    assert run.returncode == 2 and run.stdout == ""
+    assert run.stderr.splitlines() == [run.stderr.strip()]
+    assert run.stderr.startswith(f"prosthand info: error: {bad}: link 'thumb_proximal' inertial: ")
+    assert "Traceback" not in run.stderr
+
+
+def test_allegro_needs_the_lenient_option():
+    refused = info("--urdf", str(ALLEGRO))
+    assert refused.returncode == 2 and len(refused.stderr.splitlines()) == 1
+    assert "--lenient-inertia" in refused.stderr
+    accepted = info("--urdf", str(ALLEGRO), "--lenient-inertia", "--json")
+    assert accepted.returncode == 0
+    warnings = accepted.stderr.splitlines()
+    assert warnings and all(w.startswith("prosthand: warning: ") for w in warnings)
+    robot = yourdfpy.URDF.load(str(ALLEGRO), load_meshes=False, build_scene_graph=False).robot
+    moments = [np.linalg.eigvalsh(link.inertial.inertia) for link in robot.links if link.inertial]
+    breaking = sum(c > a + b for a, b, c in moments)
+    assert breaking > 0 and sum("triangle inequality" in w for w in warnings) == breaking
+    assert json.loads(accepted.stdout)["nq"] == 16
