@@ -626,3 +626,10 @@ def test_cli_missing_mesh(mesh_urdf, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "link 'base'" in err and str(tmp_path / "tetra.stl") in err
     assert not (tmp_path / "x.html").exists()
+
+
+def test_robot_named_like_a_meshcat_node_is_renamed(tmp_path, mesh_urdf):
+    (tmp_path / "grid.urdf").write_text(MESH_URDF.replace('name="meshy"', 'name="Grid"'))
+    cmds = commands(export_scene(prosthand.load_hand(tmp_path / "grid.urdf"), tmp_path / "grid.html"))
+    assert {p.split("/")[1] for p in by_type(cmds, "set_object")} == {"Grid_robot"}
+    assert by_type(cmds, "set_property")["/Grid"]["value"] is False  # meshcat's grid, still hidden

@@ -85,6 +85,10 @@ class HandVisuals:
     corners: np.ndarray
 
 
+# Top-level nodes of meshcat's own scene, and ours for the objects: a robot of that name is renamed.
+_RESERVED = {"Background", "Lights", "Grid", "Axes", "Cameras", "Animations", "objects"}
+
+
 def _tree_name(name: str) -> str:
     return name.replace("/", "_") or "_"
 
@@ -180,6 +184,7 @@ def load_visuals(hand: Hand) -> HandVisuals:
     """
     model = _geometry_model(hand)
     robot = _tree_name(hand.description.name)
+    robot = f"{robot}_robot" if robot in _RESERVED else robot
     paths, objects, joints, placements, corners, used = [], [], [], [], [], set()
     for obj in model.geometryObjects:
         link = hand.model.frames[obj.parentFrame].name
