@@ -110,6 +110,8 @@ class Cubic:
         p = w0 + s * (w1 + s * (w2 + s * w3))
         v = (w1 + s * (2 * w2 + 3 * s * w3)) / span
         a = (2 * w2 + 6 * s * w3) / span**2
+        before, after = (t <= self.t0)[:, None], (t >= self.tf)[:, None]
+        p = np.where(before, self.p0, np.where(after, self.pf, p))  # the end points exactly
         outside = ((t < self.t0) | (t > self.tf))[:, None]
         return p, np.where(outside, 0.0, v), np.where(outside, 0.0, a)
 
