@@ -283,8 +283,9 @@ def _kinematics_checks(hand: Hand, chain: PlanarChain, s: _States) -> list[Check
         pin.computeJointJacobiansTimeVariation(model, data, full_q, full_v)
         pin.updateFramePlacements(model, data)
         pos[i], rot[i] = data.oMf[fid].translation, data.oMf[fid].rotation
-        j6 = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:, idx]
-        jd6 = pin.getFrameJacobianTimeVariation(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:, idx]
+        # (6, nv), reshaped because Pinocchio hands a one-joint model's Jacobian back as a vector
+        j6 = np.reshape(pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED), (6, -1))[:, idx]
+        jd6 = np.reshape(pin.getFrameJacobianTimeVariation(model, data, fid, pin.LOCAL_WORLD_ALIGNED), (6, -1))[:, idx]
         jac[i] = np.vstack([(axes.T @ j6[:3])[:2], axes[:, 2] @ j6[3:]])
         jac_dot[i] = np.vstack([(axes.T @ jd6[:3])[:2], axes[:, 2] @ jd6[3:]])
     my_pos, my_rot = kin.forward_hand(chain, q)

@@ -83,3 +83,15 @@ def test_cli_fails_when_the_closed_form_is_wrong(capsys, monkeypatch):
     data = json.loads(capsys.readouterr().out)
     failed = {(c["digit"], c["quantity"]) for c in data["checks"] if not c["passed"]}
     assert failed == {(digit, "G") for digit in ("thumb", "index", "middle", "ring", "little")}
+
+
+def test_a_one_joint_chain(tmp_path):
+    """The double pendulum with its second joint fixed: Pinocchio's one-column Jacobians, no IK, no plan."""
+    from prosthand import load_hand
+
+    text = DOUBLE_PENDULUM.read_text().replace('name="joint2"\n    type="revolute"', 'name="joint2"\n    type="fixed"')
+    assert text.count('type="fixed"') == 2
+    (tmp_path / "one.urdf").write_text(text)
+    result = run_crosscheck(load_hand(tmp_path / "one.urdf"), samples=50)
+    assert result.passed and result.errata == ()
+    assert {c.quantity for c in result.checks} >= {"M", "G", "J", "J dot", "K pi = pi_b"}
