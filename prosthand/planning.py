@@ -35,7 +35,7 @@ The paper's scenario (Table 1, signs restored) is :data:`PAPER`;
     end = [0.010, 0.060]          # tip (X, Y) at tf, m
     phi_start_deg = 75.0          # tip orientation at t0 (3-link digits), deg; or phi_start in rad
     phi_end_deg = 160.0           # at tf; or phi_end in rad
-    elbow = "down"                # "up" (beta <= 0) or "down" (beta >= 0)
+    elbow = "down"                # "up" (beta <= 0) or "down" (beta >= 0); default: up for 2 links, down for 3
     start_velocity = [0, 0, 0]    # task velocity at t0: X', Y' (m/s)[, phi' (rad/s)]; default zeros
     end_velocity = [0, 0, 0]      # at tf
 """
@@ -151,7 +151,8 @@ class DigitTarget:
     Attributes:
         start, end: Tip (X, Y) in the digit's plane at t0 and tf, m.
         phi_start, phi_end: Tip orientation at t0 and tf, rad (3-link digits; None for 2-link).
-        elbow: ``"up"`` or ``"down"`` (see :mod:`prosthand.kinematics`).
+        elbow: ``"up"`` or ``"down"`` (see :mod:`prosthand.kinematics`); None: the paper's choice for
+            the chain's length (up for 2 links, down for 3).
         start_velocity, end_velocity: Task velocities (X', Y'[, phi']) at t0 and tf, m/s and rad/s.
     """
 
@@ -159,7 +160,7 @@ class DigitTarget:
     end: tuple[float, float]
     phi_start: float | None = None
     phi_end: float | None = None
-    elbow: str = "down"
+    elbow: str | None = None
     start_velocity: tuple[float, ...] | None = None
     end_velocity: tuple[float, ...] | None = None
 

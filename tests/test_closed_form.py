@@ -385,3 +385,13 @@ def test_appendix_refuses_what_it_cannot_describe(twisted, hand):
         printed.appendix_a(planar_chains(twisted)["j"], np.zeros(3), np.zeros(3))
     with pytest.raises(InputError, match="inertia"):
         printed.PaperLinks.from_chain(planar_chains(hand)["thumb"], "end")
+
+
+def test_lateral_set_spans_the_standard_regressor(model, rng):
+    """With MY_kR, the base set has as many parameters as Pinocchio's standard regressor has rank."""
+    closed = ClosedFormHand(model, lateral=True)
+    q, v, vr, ar = states(model, rng, 60)
+    stacked = np.vstack([model.slotine_li_regressor(*x) for x in zip(q, v, vr, ar)])
+    stacked = stacked[:, np.abs(stacked).max(axis=0) > 0]
+    sv = np.linalg.svd(stacked / np.abs(stacked).max(axis=0), compute_uv=False)
+    assert int(np.sum(sv > 1e-9 * sv[0])) == closed.n_parameters

@@ -119,13 +119,6 @@ class PlanarChain:
         """(n,) inertia of link k alone about its joint axis, Izz_k + m_k |c_k|^2, kg m^2."""
         return self.inertia_zz + self.masses * (self.com_along**2 + self.com_across**2)
 
-    @property
-    def is_paper_like(self) -> bool:
-        """True when the chain is the paper's: signs +1, zero offsets, in-plane gravity along -y."""
-        g = self.gravity
-        return bool(np.all(self.joint_signs > 0) and np.allclose(self.link_offsets, 0.0, atol=1e-12)
-                    and abs(g[0]) <= 1e-12 * max(abs(g[1]), 1.0) and g[1] < 0)
-
     def reach(self) -> tuple[float, float]:
         """(min, max) distance from joint 1 to the wrist point (the origin of the last link for
         a 3-link chain, the tip for a 2-link chain) that the first two links can span, m."""
