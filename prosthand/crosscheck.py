@@ -5,8 +5,9 @@ digit and quantity, the closed form (:mod:`prosthand.dynamics`,
 :mod:`prosthand.kinematics`, :mod:`prosthand.planning`) with an independent
 reference: Pinocchio for M, C, c = C v, G, the Slotine-Li regressor times the base
 parameters, the base map, fingertip placements and frame Jacobians; round trips
-for inverse kinematics; finite differences for the planned joint velocities and
-accelerations. It also evaluates the printed Appendix A (:mod:`prosthand.dynamics.printed`)
+for inverse kinematics (IK(FK) leaves out the samples within 1e-3 rad of a
+singular posture, where the tip does not determine the angles); finite differences
+for the planned joint velocities and accelerations. It also evaluates the printed Appendix A (:mod:`prosthand.dynamics.printed`)
 on every digit of matching structure, to confirm each erratum numerically: the
 printed form disagrees with Pinocchio, the corrected one agrees.
 
@@ -314,6 +315,11 @@ def _ik_checks(chain: PlanarChain, q: np.ndarray) -> list[Check]:
     for elbow in kin.ELBOWS:
         err = _task_error(chain, x, kin.inverse(chain, x, elbow))
         checks.append(_check(d, f"FK(IK) elbow {elbow}", "target", units, x + err, x))
+    # q from x is ill-conditioned at a singular posture (error ~ eps / |sin beta|): leave out the
+    # samples within 1e-3 rad of one, where the task does not determine the angles.
+    psi = np.cumsum(chain.joint_signs * q, axis=1) + chain.link_offsets
+    regular = np.abs(np.sin(psi[:, 1] - psi[:, 0])) > 1e-3
+    q, x = q[regular], x[regular]
     branch = kin.elbow_of(chain, q)
     back = np.empty_like(q)
     for elbow in kin.ELBOWS:
@@ -378,7 +384,7 @@ def _random_target(hand: Hand, chain: PlanarChain, rng: np.random.Generator) -> 
     m = kin.task_dimension(chain)
     for _ in range(200):
         q_a = _sample_angles(hand, rng, 1)[:, idx]
-        q_b = q_a + rng.uniform(-0.2, 0.2, q_a.shape)
+        q_b = q_a + rng.uniform(-0.5, 0.5, q_a.shape)
         psi = np.cumsum(chain.joint_signs * np.vstack([q_a, q_b]), axis=1) + chain.link_offsets
         beta = psi[:, 1] - psi[:, 0]
         if np.min(np.abs(np.sin(beta))) < 0.3 or np.sign(np.sin(beta[0])) != np.sign(np.sin(beta[1])):
@@ -392,7 +398,7 @@ def _random_target(hand: Hand, chain: PlanarChain, rng: np.random.Generator) -> 
         except WorkspaceError:
             continue
         psi = np.cumsum(chain.joint_signs * q, axis=1) + chain.link_offsets
-        if np.min(np.abs(np.sin(psi[:, 1] - psi[:, 0]))) > 1e-3:
+        if np.min(np.abs(np.sin(psi[:, 1] - psi[:, 0]))) > 0.2:  # well-conditioned all along
             phi = (float(x_a[2]), float(x_b[2])) if m == 3 else (None, None)
             return DigitTarget(start=(float(x_a[0]), float(x_a[1])), end=(float(x_b[0]), float(x_b[1])),
                                phi_start=phi[0], phi_end=phi[1], elbow=elbow)

@@ -467,7 +467,9 @@ class TaskSpacePlan(JointPlan):
         self._check_path(np.linspace(self.t0, self.tf, check_samples))
 
     def _check_path(self, times: np.ndarray) -> None:
-        """Refuse a plan that leaves the workspace or crosses a singular posture (J^-1 undefined)."""
+        """Refuse a plan that leaves the workspace or crosses a singular posture (J^-1 undefined),
+        and keep the path's angles made continuous in time (IK gives them wrapped to (-pi, pi])."""
+        self._times, self._continuous = times, {}
         for name, chain in self.chains.items():
             x = self.cubics[name].sample(times)[0]
             q = kin.inverse(chain, x, self.scenario.digits[name].elbow)  # WorkspaceError if out of reach
@@ -479,6 +481,13 @@ class TaskSpacePlan(JointPlan):
                                      f"digit '{name}': the plan passes a singular posture (links 1 and 2 aligned, "
                                      f"|sin beta| = {sin_beta[i]:.2g}) at t = {times[i]:.4g} s, target "
                                      f"{np.array2string(x[i], precision=6)}; J^-1 is undefined there")
+            self._continuous[name] = np.unwrap(q, axis=0)
+
+    def _unwrapped(self, name: str, times: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """`q` (wrapped) moved by multiples of 2 pi onto the continuous path sampled at construction."""
+        path = self._continuous[name]
+        near = np.column_stack([np.interp(times, self._times, path[:, j]) for j in range(path.shape[1])])
+        return q + 2 * np.pi * np.round((near - q) / (2 * np.pi))
 
     def task_sample(self, t) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """Digit to its task-space references (xd, xd', xd''), each (N, m) (m, m/s, m/s^2; rad for phi)."""
@@ -494,7 +503,8 @@ class TaskSpacePlan(JointPlan):
             v = np.linalg.solve(jac, xd[..., None])[..., 0]
             a = np.linalg.solve(jac, (xdd - np.einsum("bij,bj->bi", kin.task_jacobian_dot(chain, q, v), v))[..., None])
             cols = list(chain.joint_indices)
-            out[0][:, cols], out[1][:, cols], out[2][:, cols] = q, v, a[..., 0]
+            out[0][:, cols] = self._unwrapped(name, np.clip(times, self.t0, self.tf), q)
+            out[1][:, cols], out[2][:, cols] = v, a[..., 0]
         return out[0], out[1], out[2]
 
 

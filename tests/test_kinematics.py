@@ -92,11 +92,13 @@ def test_forward_then_inverse(model, rng):
     q, _, _, _ = states(model, rng, N)
     for chain in planar_chains(model).values():
         cq = q[:, list(chain.joint_indices)]
+        psi = np.cumsum(chain.joint_signs * cq, axis=1) + chain.link_offsets
+        cq = cq[np.abs(np.sin(psi[:, 1] - psi[:, 0])) > 1e-3]  # away from singular postures
         branch = kin.elbow_of(chain, cq)
         for elbow in kin.ELBOWS:
             rows = branch == elbow
             back = kin.inverse(chain, _task(chain, cq[rows]), elbow)
-            np.testing.assert_allclose(kin.wrap(back - cq[rows]), 0.0, atol=1e-10)
+            np.testing.assert_allclose(kin.wrap(back - cq[rows]), 0.0, atol=1e-12)
 
 
 def test_paper_start_postures(hand):

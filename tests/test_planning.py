@@ -180,3 +180,18 @@ def test_paper_plan_errors(hand):
     digits["thumb"] = DigitTarget((0.08, 0.0), (0.04, 0.04), elbow="up")  # starts stretched out: singular
     with pytest.raises(WorkspaceError, match="thumb"):
         paper_plan(hand, PaperScenario(0.0, 20.0, digits))
+
+
+def test_joint_references_are_continuous_across_pi(pendulum):
+    """A path on which joint 1 passes +-pi: IK wraps its angles, the plan's qd does not."""
+    chain = planar_chains(pendulum)["joint"]
+    start, end = np.radians([[170.0, 40.0], [-170.0, 40.0]])
+    (x0, y0, _), (x1, y1, _) = kin.forward(chain, np.array([start, end]))
+    plan = paper_plan(pendulum, PaperScenario(0.0, 1.0, {"joint": DigitTarget((x0, y0), (x1, y1), elbow="down")}))
+    t = np.linspace(0.0, 1.0, 2001)
+    q, v, _ = plan.sample(t)
+    np.testing.assert_allclose(q[0], start, atol=1e-12)
+    assert np.max(np.abs(np.diff(q, axis=0))) < 1e-2 and q[-1, 0] > math.pi  # went on, through pi
+    inside = t[(t > 0.02) & (t < 0.98)]
+    fd, _ = finite_difference_rates(plan, inside, 2.5e-3)
+    np.testing.assert_allclose(plan.sample(inside)[1], fd, atol=1e-10 * np.abs(v).max())
