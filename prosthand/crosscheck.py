@@ -7,9 +7,10 @@ reference: Pinocchio for M, C, c = C v, G, the Slotine-Li regressor times the ba
 parameters, the base map, fingertip placements and frame Jacobians; round trips
 for inverse kinematics (IK(FK) leaves out the samples within 1e-3 rad of a
 singular posture, where the tip does not determine the angles); finite differences
-for the planned joint velocities and accelerations. It also evaluates the printed Appendix A (:mod:`prosthand.dynamics.printed`)
-on every digit of matching structure, to confirm each erratum numerically: the
-printed form disagrees with Pinocchio, the corrected one agrees.
+for the planned joint velocities and accelerations. It also evaluates the
+printed Appendix A (:mod:`prosthand.dynamics.printed`) on every digit of matching
+structure, to confirm each erratum numerically: the printed form disagrees with
+Pinocchio, the corrected one agrees.
 
 Sampling (seeded, ``numpy.random.default_rng(seed)``): joint angles uniform within
 the joint limits (over [-pi, pi] for a joint whose limits are equal), velocities v,

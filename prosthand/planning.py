@@ -53,7 +53,7 @@ import numpy as np
 
 from . import kinematics as kin
 from ._arrays import vector
-from .dynamics.chain import PlanarChain, planar_chains
+from .dynamics.chain import planar_chains
 from .errors import ConfigError, InputError, WorkspaceError
 from .model import Hand
 

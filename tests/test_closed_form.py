@@ -22,7 +22,6 @@ from prosthand.dynamics import base_parameters as bp
 from prosthand.dynamics import closed_form as cf
 from prosthand.dynamics import printed
 
-from conftest import ALLEGRO, DOUBLE_PENDULUM
 
 N = 1000  # seeded random states per digit
 
@@ -349,14 +348,15 @@ def test_printed_errata_are_what_they_claim(hand, rng):
     p = printed.PaperLinks.from_chain(index)
     qi, vi = q[:, list(index.joint_indices)], v[:, list(index.joint_indices)]
     s2, s23 = np.sin(qi[:, 1]), np.sin(qi[:, 1] + qi[:, 2])
-    d4 = ((p.m[1] * p.L[0] * p.l[1] + p.m[2] * p.L[0] * p.L[1]) * s2 + p.m[2] * p.L[0] * p.l[2] * s23) * vi[:, 0] * vi[:, 1]
-    np.testing.assert_allclose(printed.index_coriolis_printed(p, qi, vi)[:, 1] - cf.coriolis_vector(index, qi, vi)[:, 1],
-                               d4, rtol=0, atol=1e-18)
+    a, b = p.m[1] * p.L[0] * p.l[1] + p.m[2] * p.L[0] * p.L[1], p.m[2] * p.L[0] * p.l[2]
+    d4 = (a * s2 + b * s23) * vi[:, 0] * vi[:, 1]
+    extra = printed.index_coriolis_printed(p, qi, vi)[:, 1] - cf.coriolis_vector(index, qi, vi)[:, 1]
+    np.testing.assert_allclose(extra, d4, rtol=0, atol=1e-18)
     pt = printed.PaperLinks.from_chain(thumb)
     qt, vt = q[:, list(thumb.joint_indices)], v[:, list(thumb.joint_indices)]
     d3 = pt.m[1] * pt.L[0] * pt.l[1] * np.sin(qt[:, 1]) * vt[:, 0] * vt[:, 1]
-    np.testing.assert_allclose(printed.thumb_coriolis_printed(pt, qt, vt)[:, 1] - cf.coriolis_vector(thumb, qt, vt)[:, 1],
-                               d3, rtol=0, atol=1e-18)
+    extra = printed.thumb_coriolis_printed(pt, qt, vt)[:, 1] - cf.coriolis_vector(thumb, qt, vt)[:, 1]
+    np.testing.assert_allclose(extra, d3, rtol=0, atol=1e-18)
     # D2: eq. (40)'s inertia (about the end) in M counts m l^2 twice; M11 gains sum_k m_k l_k^2.
     m40 = printed.index_mass_matrix_printed(printed.PaperLinks.from_chain(index, "eq40"), qi)
     np.testing.assert_allclose(m40[:, 0, 0] - cf.mass_matrix(index, qi)[:, 0, 0], np.sum(p.m * p.l**2),

@@ -20,9 +20,10 @@ paper is cut off; REFERENCE.md rebuilds it with the centre of mass on the axis).
 When every centre of mass lies on its link axis the MY_kR vanish and (ZZ_kR,
 MX_kR) per link is the base set: 2 n per chain, 28 for the paper's hand. Otherwise
 MY_kR joins it (3 n); the 3 n set is the base set of Pinocchio's unrestricted 10 n
-standard parameters (the standard regressor of the paper's hand has rank 42). The set is identifiable (the stacked regressor over generic
-states has full column rank) as long as the in-plane gravity is non-zero (it is
-what carries MX_1R and MY_1R) and no link length but the last is zero.
+standard parameters (the standard regressor of the paper's hand has rank 42). The
+set is identifiable (the stacked regressor over generic states has full column
+rank) as long as the in-plane gravity is non-zero (it is what carries MX_1R and
+MY_1R) and no link length but the last is zero.
 Link-angle offsets gamma_k need no extra parameter: they are absorbed exactly by
 working in link-aligned frames.
 
