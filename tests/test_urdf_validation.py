@@ -22,6 +22,7 @@ import sys
 import time
 import traceback
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -83,11 +84,21 @@ def test_bad_urdf_is_refused(name):
         assert fragment in message, f"{name}: {fragment!r} not in {message!r}"
 
 
+@pytest.fixture(scope="module")
+def cli_runs() -> dict[str, subprocess.CompletedProcess]:
+    """``prosthand info --urdf BAD`` for every bad file, two processes at a time (startup dominates)."""
+    def run(name: str) -> subprocess.CompletedProcess:
+        return subprocess.run([*_cli(), "info", "--urdf", str(CORPUS / name)], capture_output=True, text=True,
+                              timeout=HANG_GUARD)
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        return dict(zip(sorted(EXPECTED), pool.map(run, sorted(EXPECTED))))
+
+
 @pytest.mark.parametrize("name", sorted(EXPECTED))
-def test_bad_urdf_on_the_command_line(name):
+def test_bad_urdf_on_the_command_line(name, cli_runs):
     path = CORPUS / name
-    run = subprocess.run([*_cli(), "info", "--urdf", str(path)], capture_output=True, text=True,
-                         timeout=HANG_GUARD)
+    run = cli_runs[name]
     assert run.returncode == 2
     assert run.stdout == ""
     lines = run.stderr.splitlines()
@@ -155,6 +166,10 @@ def test_unreadable_files(tmp_path):
         load_hand(tmp_path / "missing.urdf")
     with pytest.raises(URDFError, match="not a regular file"):
         load_hand(tmp_path)
+    with pytest.raises(URDFError, match="embedded null byte"):
+        load_hand(str(tmp_path / "a\x00b.urdf"))
+    with pytest.raises(URDFError, match="expected a file path, got int"):
+        load_hand(7)
     big = tmp_path / "big.urdf"
     with open(big, "wb") as f:  # sparse: costs no disk
         f.truncate(MAX_BYTES + 1)

@@ -187,7 +187,10 @@ def read_urdf(path: str | os.PathLike[str], *, lenient_inertia: bool = False) ->
     Raises:
         URDFError: The file cannot be read or is not a valid fixed-base URDF.
     """
-    p = Path(path)
+    try:
+        p = Path(path)
+    except TypeError:
+        raise URDFError(_show(path), f"expected a file path, got {type(path).__name__}", value=path) from None
     try:
         size = p.stat().st_size
         if not p.is_file():
@@ -196,8 +199,8 @@ def read_urdf(path: str | os.PathLike[str], *, lenient_inertia: bool = False) ->
             raise URDFError(str(p), f"file is {size} bytes; URDFs over {MAX_BYTES} bytes are refused")
         data = p.read_bytes()
         base_dir = p.resolve().parent
-    except (OSError, RuntimeError) as exc:  # RuntimeError: a symlink loop in resolve()
-        raise URDFError(str(p), f"cannot read the file ({getattr(exc, 'strerror', None) or exc})") from None
+    except (OSError, RuntimeError, ValueError) as exc:  # a symlink loop in resolve(); a NUL in the path
+        raise URDFError(_show(p), f"cannot read the file ({getattr(exc, 'strerror', None) or exc})") from None
     return parse_urdf(data, path=str(p), base_dir=base_dir, lenient_inertia=lenient_inertia)
 
 
