@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pinocchio as pin
 import pytest
 import yourdfpy
 from scipy.integrate import solve_ivp

@@ -63,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
         unit = ("N m", "rad/s") if j["type"] == "revolute" else ("N", "m/s")
         print(f"{j['digit']:<10}{j['name']:<14}{hand.limit_text(i):<24}{j['effort']:>6.3g} {unit[0]:<3}"
               f"{j['velocity']:>7.3g} {unit[1]}")
-    print(f"\n{'body':<18}{'length m':>10}{'mass kg':>11}  {'CoM in link frame (m)':<28}{'Ixx, Iyy, Izz about CoM (kg m^2)'}")
+    print(f"\n{'body':<18}{'length m':>10}{'mass kg':>11}  {'CoM in link frame (m)':<28}"
+          "Ixx, Iyy, Izz about CoM (kg m^2)")
     for b in (info["bodies"][i] for idx in hand.digits.values() for i in idx):
         com = ", ".join(f"{c:.4g}" for c in b["com"])
         moments = ", ".join(f"{b['inertia'][k][k]:.4e}" for k in range(3))
