@@ -362,7 +362,7 @@ class _Reader:
             names = ", ".join(f"'{_show(n)}'" for n in self.undefined_materials)
             count = sum(map(len, self.undefined_materials.values()))
             warnings.warn(URDFWarning(f"{self.path}: material(s) {names} are defined nowhere in the file; "
-                                      f"{count} visual(s) are left without a colour"), stacklevel=5)
+                                      f"{count} visual(s) are left without a colour"), stacklevel=5)  # load_hand's caller
         return URDFDescription(self.path, ET.tostring(out, encoding="unicode"), name, links, joints,
                                root_link, tuple(self.meshes))
 
@@ -459,7 +459,7 @@ class _Reader:
             if not self.lenient_inertia:
                 self.fail(where, message + "; load with lenient_inertia=True (--lenient-inertia) to accept "
                           "it with a warning", written)
-            warnings.warn(URDFWarning(f"{self.path}: {where}: {message}"), stacklevel=7)
+            warnings.warn(URDFWarning(f"{self.path}: {where}: {message}"), stacklevel=8)  # load_hand's caller
 
     # geometry --------------------------------------------------------------------------------
     def geometry_element(self, el: ET.Element, link: str, kind: str, where: str, out_link: ET.Element) -> None:
