@@ -361,8 +361,8 @@ class _Reader:
         if self.undefined_materials:
             names = ", ".join(f"'{_show(n)}'" for n in self.undefined_materials)
             count = sum(map(len, self.undefined_materials.values()))
-            warnings.warn(URDFWarning(f"{self.path}: material(s) {names} are defined nowhere in the file; "
-                                      f"{count} visual(s) are left without a colour"), stacklevel=5)  # load_hand's caller
+            message = f"material(s) {names} are defined nowhere in the file; {count} visual(s) have no colour"
+            warnings.warn(URDFWarning(f"{self.path}: {message}"), stacklevel=5)  # load_hand's caller
         return URDFDescription(self.path, ET.tostring(out, encoding="unicode"), name, links, joints,
                                root_link, tuple(self.meshes))
 
