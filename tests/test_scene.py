@@ -297,13 +297,12 @@ def test_allegro_meshes_are_the_stl_files(tmp_path, allegro):
         assert geometry["data"].data == meshes[link][int(index)].read_bytes()
 
 
-@pytest.mark.xfail(strict=True, reason="prosthand.model.urdf drops references to a material defined inside "
-                   "another link's visual (Allegro's 'black', defined in palm_link); urdfdom makes it global")
 def test_allegro_colours_follow_its_materials(tmp_path, allegro):
     cmds = commands(export_scene(allegro, tmp_path / "allegro.html"))
     colours = {p.rsplit("/", 1)[1]: o["object"]["materials"][0]["color"] for p, o in by_type(cmds, "set_object").items()}
     assert colours["palm_link_0"] == colours["link_1.0_0"] == 0x333333  # rgba 0.2 0.2 0.2 ('black')
-    assert colours["link_3.0_tip_0"] == 0xE6E6E6  # 'white', 0.9
+    white = colours["link_3.0_tip_0"]  # 'white', rgba 0.9 (229.5 of 255: either neighbour is right)
+    assert all(abs(((white >> shift) & 0xFF) - 229.5) <= 0.5 for shift in (16, 8, 0))
 
 
 def test_missing_mesh_names_link_and_file(mesh_urdf, tmp_path):
@@ -505,7 +504,7 @@ def test_interrupted_write_leaves_the_old_file(tmp_path, hand, monkeypatch):
     def interrupted(*args):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("prosthand.visualization.output.os.replace", interrupted)
+    monkeypatch.setattr("prosthand._files.os.replace", interrupted)
     with pytest.raises(KeyboardInterrupt):
         export_scene(hand, out)
     assert out.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["hand.html"]

@@ -19,7 +19,6 @@ import numpy as np
 
 from ..errors import InputError
 from ..model import Hand, load_hand
-from ..visualization import export_scene
 
 
 def add_parser(sub) -> None:
@@ -125,6 +124,8 @@ def run(args: argparse.Namespace) -> int:
     pose = None if args.q is None else _pose(hand, args.q)
     start = time.perf_counter()
     try:
+        from ..visualization import export_scene  # meshcat and its imports only when a scene is made
+
         path = export_scene(hand, args.out, q=pose, trajectory=trajectory, fps=args.fps)
     except InputError as exc:
         if trajectory is not None and exc.name == "trajectory":  # say which file holds it

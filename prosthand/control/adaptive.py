@@ -19,6 +19,7 @@ from typing import Protocol
 import numpy as np
 
 from .._arrays import vector
+from ..errors import ConfigError
 from .base import Controller, Gains, LinearPart, digit_groups, torque_jacobians, tracking_errors
 
 __all__ = ["AdaptiveController", "RegressorDynamics"]
@@ -59,10 +60,14 @@ class AdaptiveController(Controller):
         self.gains = gains
         n = dynamics.n_parameters
         self.pi0 = np.zeros(n) if pi0 is None else vector("pi0", pi0, n)
-        if gains.Gamma_inv.shape != (n,):
-            raise ValueError(f"gains.Gamma_inv has {gains.Gamma_inv.size} entries for {n} parameters")
+        if gains.Gamma_inv.shape not in ((n,), (n, n)):
+            raise ConfigError("gains.Gamma_inv", f"has shape {gains.Gamma_inv.shape} for {n} parameters")
         self.state_names = dynamics.parameter_names()
-        self._Lambda, self._KD, self._Gamma_inv = gains.Lambda, gains.KD, gains.Gamma_inv
+        self._Lambda, self._KD = gains.Lambda, gains.KD
+        gamma = gains.Gamma_inv
+        # dpi/dt = Gamma^-1 Y^T r; a diagonal gain scales rows, a matrix multiplies
+        self._gain_times = (lambda x: gamma[:, None] * x) if gamma.ndim == 1 else (lambda x: gamma @ x)
+        self._gain_vec = (lambda x: gamma * x) if gamma.ndim == 1 else (lambda x: gamma @ x)
         self._regressor = dynamics.slotine_li_unchecked
         self._groups = digit_groups(dynamics.digits, self.nv)
 
@@ -72,7 +77,7 @@ class AdaptiveController(Controller):
     def output(self, q, v, qd, qd_dot, qd_ddot, state):
         _, _, r, qr_dot, qr_ddot = tracking_errors(q, v, qd, qd_dot, qd_ddot, self._Lambda)
         y = self._regressor(q, v, qr_dot, qr_ddot)
-        return y @ state + self._KD * r, self._Gamma_inv * (r @ y)
+        return y @ state + self._KD * r, self._gain_vec(r @ y)
 
     def linearize(self, q, v, qd, qd_dot, qd_ddot, state, *, torque_jacobian=True):
         """Also the law's linear part, for the integrator's implicit stages.
@@ -94,7 +99,7 @@ class AdaptiveController(Controller):
             return self._regressor(q_, v_, qr_dot_, qr_ddot_) @ state + self._KD * r_
 
         Tq, Tv = torque_jacobians(torque, q, v, tau, self._groups) if torque_jacobian else (None, None)
-        gy_t = self._Gamma_inv[:, None] * y.T
+        gy_t = self._gain_times(y.T)
         return tau, gy_t @ r, LinearPart(Tq=Tq, Tv=Tv, Ts=y, Sq=-gy_t * self._Lambda, Sv=-gy_t)
 
     def feedback_gains(self):

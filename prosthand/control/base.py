@@ -42,6 +42,19 @@ def _positive(key: str, value, n: int) -> np.ndarray:
     return a
 
 
+def _gamma(value, n: int) -> np.ndarray:
+    """Gamma^-1 as an (n,) positive diagonal or an (n, n) symmetric positive semi-definite matrix."""
+    a = np.asarray(value, dtype=float)
+    if a.ndim < 2:
+        return _positive("gains.Gamma_inv", value, n)
+    if a.shape != (n, n) or not np.all(np.isfinite(a)):
+        raise ConfigError("gains.Gamma_inv", f"expected a number, {n} numbers or an ({n}, {n}) matrix", a.shape)
+    scale = max(float(np.abs(a).max()), 1e-300)
+    if np.abs(a - a.T).max() > 1e-12 * scale or np.linalg.eigvalsh(0.5 * (a + a.T))[0] < -1e-12 * scale:
+        raise ConfigError("gains.Gamma_inv", "a matrix gain must be symmetric positive semi-definite", a.shape)
+    return 0.5 * (a + a.T)
+
+
 @dataclass(frozen=True)
 class Gains:
     """Gains of the adaptive law, eqs. 34-39 (REFERENCE.md defaults).
@@ -50,7 +63,9 @@ class Gains:
         Lambda: (nv,) diagonal of Lambda, 1/s (filtered error r = e_dot + Lambda e).
         KD: (nv,) diagonal of K_D, N m s/rad.
         Gamma_inv: (n_parameters,) diagonal of Gamma^-1, the adaptation rate in
-            dpi_hat/dt = Gamma^-1 Y^T r (units: parameter unit squared per N m rad).
+            dpi_hat/dt = Gamma^-1 Y^T r (units: parameter unit squared per N m rad), or a
+            full symmetric positive semi-definite (n_parameters, n_parameters) matrix
+            (e.g. a gain mapped from another parameterisation).
 
     Use :meth:`create` to broadcast scalars and check values.
     """
@@ -62,7 +77,7 @@ class Gains:
     @classmethod
     def create(cls, nv: int, n_parameters: int, *, Lambda=10.0, KD=0.01, Gamma_inv=3e-3) -> "Gains":
         """Gains from scalars or per-joint / per-parameter sequences (checked positive)."""
-        gamma = _positive("gains.Gamma_inv", Gamma_inv, n_parameters) if n_parameters else np.zeros(0)
+        gamma = _gamma(Gamma_inv, n_parameters) if n_parameters else np.zeros(0)
         return cls(_positive("gains.Lambda", Lambda, nv), _positive("gains.KD", KD, nv), gamma)
 
 

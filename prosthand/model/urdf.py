@@ -54,7 +54,8 @@ parent, child, origin, axis, limit and ``<dynamics damping friction>``. Other
 elements (``<transmission>``, ``<gazebo>``, ``<calibration>``,
 ``<safety_controller>``, a fixed joint's ``<limit>``) are not used by prosthand
 and are left out. A visual naming a material that is defined nowhere (e.g. a
-Gazebo material) loses it, with a :class:`~prosthand.errors.URDFWarning`.
+Gazebo material) loses it, with a :class:`~prosthand.errors.URDFWarning`; one
+defined with a colour inside another visual is found (urdfdom makes it global).
 """
 
 from __future__ import annotations
@@ -271,6 +272,7 @@ class _Reader:
         self.meshes: list[MeshSpec] = []
         self.materials: set[str] = set()
         self.undefined_materials: dict[str, list[str]] = {}  # name -> the visuals that use it
+        self.inline_materials: dict[str, ET.Element] = {}  # name -> its first definition inside a visual
 
     def fail(self, element: str | None, message: str, value=None):
         raise URDFError(self.path, message, element=element, value=value)
@@ -331,6 +333,10 @@ class _Reader:
         out = ET.Element("robot", name=name)
         for el in root.findall("material"):
             self.top_material(el, out)
+        # A material given a colour inside one visual may be named by others (urdfdom makes it global).
+        for el in root.findall("link/visual/material"):
+            if el.get("name") and (el.find("color") is not None or el.find("texture") is not None):
+                self.inline_materials.setdefault(el.get("name"), el)
         link_elements, joint_elements = root.findall("link"), root.findall("joint")
         if not link_elements:
             self.fail("<robot>", "has no <link>")
@@ -398,6 +404,9 @@ class _Reader:
         name = el.get("name", "")  # may be empty when the colour is given inline
         material = ET.Element("material", name=name)
         if self.colour_and_texture(el, f"{where} material '{_show(name)}'", material) or name in self.materials:
+            out.append(material)
+        elif name in self.inline_materials:  # defined inside another visual: copy its colour here
+            self.colour_and_texture(self.inline_materials[name], f"{where} material '{_show(name)}'", material)
             out.append(material)
         else:  # e.g. a Gazebo material; urdfdom would complain on the C stderr
             self.undefined_materials.setdefault(name, []).append(where)

@@ -1,10 +1,9 @@
 """Closed-loop simulation: the Pinocchio plant, the IMEX integrator, results and their files."""
 
-from .files import atomic_write, ensure_folder
 from .plant import Disturbance, Perturbation, PlantOptions, perturbed_hand
 from .result import ERROR_BOUND_DEG, JointMetrics, SimulationResult
 from .simulator import SampledControlWarning, SimulationOptions, sampled_stability, simulate
 
 __all__ = ["simulate", "SimulationOptions", "SimulationResult", "JointMetrics", "ERROR_BOUND_DEG",
            "PlantOptions", "Perturbation", "Disturbance", "perturbed_hand", "sampled_stability",
-           "SampledControlWarning", "atomic_write", "ensure_folder"]
+           "SampledControlWarning"]

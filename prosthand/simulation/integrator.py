@@ -29,7 +29,7 @@ import math
 
 __all__ = ["GAMMA", "DELTA", "STAGE_TIMES", "EXPLICIT", "IMPLICIT", "NAME"]
 
-NAME = "IMEX ARS(2,2,2), linearly implicit in the controller's feedback, fixed step"
+NAME = "IMEX ARS(2,2,2), linearly implicit in the law's Jacobian, adaptive step (embedded IMEX Euler estimate)"
 GAMMA = 1.0 - 1.0 / math.sqrt(2.0)
 DELTA = 1.0 - 1.0 / (2.0 * GAMMA)
 STAGE_TIMES = (0.0, GAMMA, 1.0)

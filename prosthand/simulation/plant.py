@@ -108,8 +108,9 @@ class PlantOptions:
         disturbance: Disturbance torque tau_dis(t).
         noise_q: Standard deviation of the position measurement noise, rad.
         noise_v: Standard deviation of the velocity measurement noise, rad/s. The
-            noise is drawn once per integration step (continuous control) or per
-            control period (sampled control), from the run's seeded generator.
+            noise is drawn on a fixed grid (``SimulationOptions.noise_rate``, continuous
+            control) or once per control period (sampled control), from the run's
+            seeded generator, and held in between.
         torque_limit: Saturate the applied torque at the URDF's ``effort`` limits.
     """
 

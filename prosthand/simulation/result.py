@@ -8,7 +8,6 @@ leaves a half-written file.
 
 from __future__ import annotations
 
-import csv
 import io
 import json
 import math
@@ -19,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
-from .files import atomic_write
+from .._files import write_atomic
 
 __all__ = ["SimulationResult", "JointMetrics", "ERROR_BOUND_DEG"]
 
@@ -131,7 +130,7 @@ class SimulationResult:
             digits=np.array(json.dumps({d: list(i) for d, i in self.digits.items()})),
             metadata=np.array(json.dumps(self.metadata, default=_jsonable)),
             urdf=np.array(str(self.metadata.get("urdf", ""))))
-        return atomic_write(path, buf.getvalue())
+        return write_atomic(path, buf.getvalue())
 
     @classmethod
     def load(cls, path: str | Path) -> "SimulationResult":
@@ -151,22 +150,20 @@ class SimulationResult:
             raise InputError("path", f"{path} is not a prosthand simulation result ({exc})", str(path)) from None
 
     def to_csv(self, path: str | Path) -> Path:
-        """Write t and, per joint, q, qd (rad), v (rad/s) and tau (N m) as CSV (atomically)."""
-        buf = io.StringIO()
-        w = csv.writer(buf)
+        """Write t (s) and, per joint, q, qd (rad), v (rad/s) and tau (N m) as CSV (atomically)."""
         cols = ["t_s"] + [f"{kind}_{n}" for kind in ("q_rad", "qd_rad", "v_rad_s", "tau_Nm") for n in self.joint_names]
-        w.writerow(cols)
-        table = np.column_stack([self.t, self.q, self.qd, self.v, self.tau])
-        w.writerows([[f"{x:.10g}" for x in row] for row in table])
-        return atomic_write(path, buf.getvalue().encode())
+        return _write_csv(path, cols, np.column_stack([self.t, self.q, self.qd, self.v, self.tau]))
 
     def estimates_to_csv(self, path: str | Path) -> Path:
-        """Write t and the controller's internal state (parameter estimates) as CSV (atomically)."""
-        buf = io.StringIO()
-        w = csv.writer(buf)
-        w.writerow(["t_s"] + self.state_names)
-        w.writerows([[f"{x:.10g}" for x in row] for row in np.column_stack([self.t, self.state])])
-        return atomic_write(path, buf.getvalue().encode())
+        """Write t (s) and the controller's internal state (parameter estimates, SI) as CSV (atomically)."""
+        return _write_csv(path, ["t_s"] + self.state_names, np.column_stack([self.t, self.state]))
+
+
+def _write_csv(path: str | Path, columns: list[str], table: np.ndarray) -> Path:
+    buf = io.StringIO()
+    buf.write(",".join(columns) + "\n")
+    np.savetxt(buf, table, fmt="%.10g", delimiter=",")
+    return write_atomic(path, buf.getvalue().encode())
 
 
 def _jsonable(x: Any) -> Any:

@@ -57,12 +57,16 @@ class SimulationOptions:
         control: ``"continuous"`` or ``"sampled"``.
         rate: Control rate for sampled control, Hz.
         seed: Seed of the measurement-noise generator.
+        noise_rate: Continuous control: the measurement noise is drawn on a grid at this
+            rate (Hz) and held in between (band-limited noise, independent of the steps).
         q0: (nv,) initial joint angles, rad (default zeros, the paper's); v0: (nv,) rad/s.
         max_speed: A joint speed above this (rad/s) is a blow-up.
         tolerance: Local error tolerance of the adaptive step (continuous control):
             tolerance rad on q and tolerance / velocity_scale rad/s on q_dot, per step.
         velocity_scale: See `tolerance`, s.
         initial_step, max_step: Step size bounds, s. max_growth: largest step growth factor.
+        fixed_step: If set, integrate with this fixed step (s) and no error control
+            (for convergence studies and bitwise comparisons; continuous control only).
         jacobian_every: Steps between refreshes of the law's torque Jacobian (also refreshed
             after every rejected step).
         reference_spacing: Knot spacing of the tabulated reference, s.
@@ -74,6 +78,7 @@ class SimulationOptions:
     control: str = "continuous"
     rate: float = 1000.0
     seed: int = 0
+    noise_rate: float = 1000.0
     q0: tuple[float, ...] | None = None
     v0: tuple[float, ...] | None = None
     max_speed: float = 1e4
@@ -82,19 +87,29 @@ class SimulationOptions:
     initial_step: float = 1e-5
     max_step: float = 0.01
     max_growth: float = 2.0
+    fixed_step: float | None = None
     jacobian_every: int = 20
     reference_spacing: float = 2e-3
-    output_rate: float = 1000.0
+    output_rate: float = 500.0
 
     def __post_init__(self) -> None:
         for key in ("duration", "dt", "rate", "max_speed", "tolerance", "velocity_scale", "initial_step",
-                    "max_step", "max_growth", "reference_spacing", "output_rate"):
+                    "max_step", "max_growth", "reference_spacing", "output_rate", "noise_rate"):
             value = getattr(self, key)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"simulation.{key}", f"expected a positive number, got {value!r}", value)
         if self.control not in ("continuous", "sampled"):
             raise ConfigError("simulation.control", f"expected 'continuous' or 'sampled', got {self.control!r}",
                               self.control)
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool):
+            raise ConfigError("simulation.seed", f"expected an integer, got {self.seed!r}", self.seed)
+        if not isinstance(self.jacobian_every, int) or self.jacobian_every < 1:
+            raise ConfigError("simulation.jacobian_every", f"expected an integer >= 1, got {self.jacobian_every!r}",
+                              self.jacobian_every)
+        if self.fixed_step is not None and not (isinstance(self.fixed_step, (int, float)) and
+                                                 0 < self.fixed_step <= self.duration):
+            raise ConfigError("simulation.fixed_step", f"expected a step in (0, duration], got {self.fixed_step!r}",
+                              self.fixed_step)
         if self.dt > self.duration:
             raise ConfigError("simulation.dt", f"{self.dt} s is longer than the duration {self.duration} s",
                               self.dt)
@@ -209,6 +224,15 @@ def simulate(plant_hand: Hand, controller: Controller, plan: JointReference,
     return result
 
 
+def _check_law(tau: np.ndarray, accel: np.ndarray, t: float, names: list[str]):
+    """None, or (message, time, joint) when the law's torque or the plant's acceleration is non-finite."""
+    if np.isfinite(tau).all() and np.isfinite(accel).all():
+        return None
+    k = int(np.flatnonzero(~np.isfinite(tau) | ~np.isfinite(accel))[0])
+    return (f"non-finite {'torque from the controller' if not np.isfinite(tau[k]) else 'acceleration'} at "
+            f"t = {t:.6g} s, joint '{names[k]}' (tau = {tau[k]}, acceleration = {accel[k]})", t, names[k])
+
+
 def _check(q: np.ndarray, v: np.ndarray, t: float, names: list[str], max_speed: float):
     """None, or (message, time, joint) when the state is non-finite or blows up."""
     if np.abs(v).max() < max_speed and np.isfinite(q).all():  # NaN compares False: caught here too
@@ -230,7 +254,12 @@ def _continuous(hand: Hand, controller: Controller, plan, options, plant, q, v, 
     dist = plant.disturbance.function(nv)
     limit = hand.effort if plant.torque_limit else None
     eye, names = np.eye(nv), hand.joint_names
-    noise = (plant.noise_q, plant.noise_v) if (plant.noise_q > 0 or plant.noise_v > 0) else None
+    noisy = plant.noise_q > 0 or plant.noise_v > 0
+    if noisy:  # drawn on a fixed grid, held in between: independent of the step sizes
+        period = 1.0 / options.noise_rate
+        cells = int(math.ceil(options.duration / period)) + 1
+        noise_q = plant.noise_q * rng.standard_normal((cells, nv))
+        noise_v = plant.noise_v * rng.standard_normal((cells, nv))
     atol_q, atol_v = options.tolerance, options.tolerance / options.velocity_scale
 
     def plant_accel(t, q, v, tau):
@@ -240,29 +269,42 @@ def _continuous(hand: Hand, controller: Controller, plan, options, plant, q, v, 
 
     s = controller.initial_state()
     log = _Log(nv, s.size)
-    t, h, steps, rejected, jac_age = t0, options.initial_step, 0, 0, options.jacobian_every
+    fixed = options.fixed_step
+    t, h, steps, rejected, jac_age = t0, fixed or options.initial_step, 0, 0, options.jacobian_every
     next_report, lower = 0.01, np.tril_indices(nv, -1)
     n_q = n_v = 0.0
     while True:
         # Stage 1 at t: the law, the plant's acceleration and the frozen matrices of this step.
-        if noise is not None:  # one draw per step, held over its stages
-            n_q, n_v = noise[0] * rng.standard_normal(nv), noise[1] * rng.standard_normal(nv)
+        if noisy:  # the step stays inside one cell of the noise grid
+            cell = min(int((t - t0) / period + 1e-9), cells - 1)
+            n_q, n_v = noise_q[cell], noise_v[cell]
+            cell_end = t0 + (cell + 1) * period
         ref1 = ref(t)
         tau, s_dot1, lin = controller.linearize(q + n_q, v + n_v, *ref1, s,
                                                 torque_jacobian=jac_age >= options.jacobian_every)
         if lin.Tq is not None:
             Tq, Tv, jac_age = lin.Tq, lin.Tv, 0
-        a1, tau = plant_accel(t, q, v, tau)
-        log.add(t, q, v, tau, s, a1)
+        a1, applied = plant_accel(t, q, v, tau)
+        fault = _check_law(tau, a1, t, names)
+        if fault is not None:
+            return log, steps, fault
+        log.add(t, q, v, applied, s, a1)
         if t >= t_end - 1e-12:
             break
         m_inv = pin.computeMinverse(model, data, q)  # upper triangle only
         m_inv[lower] = m_inv.T[lower]
-        Bq, Bv, Bs, Sq, Sv = m_inv @ Tq, m_inv @ Tv, m_inv @ lin.Ts, lin.Sq, lin.Sv
+        Ts = lin.Ts
+        if limit is not None and np.any(saturated := np.abs(tau) >= limit):
+            # a saturated joint's torque no longer depends on the state: neither may its linear part
+            keep = (~saturated).astype(float)[:, None]
+            Tq, Tv, Ts = Tq * keep, Tv * keep, Ts * keep
+            jac_age = options.jacobian_every  # fresh Jacobians once the saturation ends
+        Bq, Bv, Bs, Sq, Sv = m_inv @ Tq, m_inv @ Tv, m_inv @ Ts, lin.Sq, lin.Sv
         fe1 = a1 - (Bq @ q + Bv @ v + Bs @ s)
         se1 = s_dot1 - (Sq @ q + Sv @ v)
+        last_bad = None
         while True:  # attempt a step of size h (retried smaller on rejection)
-            h = min(h, t_end - t)
+            h = min(h, t_end - t, cell_end - t) if noisy else min(h, t_end - t)
             hg = h * g
             solve = np.linalg.inv(eye - hg * (Bv + hg * Bq + hg * (Bs @ (Sv + hg * Sq))))
 
@@ -275,6 +317,8 @@ def _continuous(hand: Hand, controller: Controller, plan, options, plant, q, v, 
             v_star, s_star = v + hg * fe1, s + hg * se1
             q2, v2, s2 = implicit(q, v_star, s_star)
             tau2, s_dot2 = controller.output(q2 + n_q, v2 + n_v, *ref(t + hg), s2)
+            if not np.isfinite(tau2).all():  # remembered for the report if the steps underflow
+                last_bad = names[int(np.flatnonzero(~np.isfinite(tau2))[0])]
             a2, _ = plant_accel(t + hg, q2, v2, tau2)
             # f_E = f - f_I at stage 2, plus the implicit increments (v2 - v*)/hg, (s2 - s*)/hg
             fe2 = a2 - (Bq @ q2 + Bv @ v2 + Bs @ s2)
@@ -286,18 +330,24 @@ def _continuous(hand: Hand, controller: Controller, plan, options, plant, q, v, 
             s_star3 = s + h * (d * se1 + (1.0 - d) * se2) + c * (s2 - s_star)
             q3, v3, s3 = implicit(q_star, v_star3, s_star3)
             # Embedded IMEX Euler (explicit at t, implicit at t + h): an O(h^2) local error estimate.
+            # The velocity part is filtered through the stage solve (Shampine's device): its stiff
+            # components, damped by the L-stable implicit part, do not shrink the step.
             err = max(np.abs(q3 - q - h * v3).max() / atol_q,
-                      np.abs(v3 - v - h * fe1 - (v3 - v_star3) / g).max() / atol_v)
+                      np.abs(solve @ (v3 - v - h * fe1 - (v3 - v_star3) / g)).max() / atol_v)
             if not err < 1e10:  # NaN included
                 err = 1e10
             factor = min(options.max_growth, max(0.2, 0.9 / math.sqrt(max(err, 1e-10))))
-            if err <= 1.0:
+            if err <= 1.0 or fixed:
                 break
             rejected += 1
             h *= factor
             if h < 1e-12:
-                return log, steps, (f"step size underflow at t = {t:.6g} s (the closed loop is not integrable "
-                                    "at this tolerance)", t, None)
+                if last_bad is not None:
+                    return log, steps, (f"non-finite torque from the controller just after t = {t:.6g} s, joint "
+                                        f"'{last_bad}'", t, last_bad)
+                worst = names[int(np.argmax(np.abs(v3 - v - h * fe1 - (v3 - v_star3) / g)))]
+                return log, steps, (f"step size underflow at t = {t:.6g} s, worst at joint '{worst}' (the "
+                                    "closed loop is not integrable at this tolerance)", t, worst)
             if jac_age > 0:  # a stale torque Jacobian may be the cause: refresh it for the retry
                 _, _, fresh = controller.linearize(q + n_q, v + n_v, *ref1, s, torque_jacobian=True)
                 Tq, Tv, jac_age = fresh.Tq, fresh.Tv, 0
@@ -306,7 +356,7 @@ def _continuous(hand: Hand, controller: Controller, plan, options, plant, q, v, 
         t, q, v, s = t + h, q3, v3, s3
         steps += 1
         jac_age += 1
-        h = min(h * factor, options.max_step)
+        h = fixed or min(h * factor, options.max_step)
         fault = _check(q, v, t, names, options.max_speed)
         if fault is not None:
             return log, steps, fault

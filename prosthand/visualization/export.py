@@ -14,7 +14,7 @@ from ..errors import InputError, URDFError
 from ..model import Hand, default_urdf_path
 from .meshcat_scene import load_visuals, pack, scene_commands
 from .objects import PAPER_ROD, Box, SceneObject, Sphere
-from .output import write_atomic
+from .._files import write_atomic
 from .page import static_page
 
 __all__ = ["export_scene", "MAX_FRAMES", "MAX_FPS", "LIMIT_TOLERANCE"]

@@ -1,4 +1,4 @@
-"""Atomic file output: the file appears whole or not at all."""
+"""File output shared by every writer: atomic files (whole or not at all) and output folders."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ import os
 import secrets
 from pathlib import Path
 
-from ..errors import OutputError
+from .errors import OutputError
 
-__all__ = ["write_atomic"]
+__all__ = ["write_atomic", "ensure_folder"]
 
 
 def write_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
@@ -46,3 +46,15 @@ def write_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
             raise OutputError(f"{target}: cannot write ({exc.strerror or exc})") from None
         raise
     return target
+
+
+def ensure_folder(path: str | Path) -> Path:
+    """Create folder `path` (and parents) if needed; :class:`OutputError` if impossible."""
+    p = Path(path)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot create the output folder {p}: {exc.strerror or exc}") from None
+    if not os.access(p, os.W_OK):
+        raise OutputError(f"the output folder {p} is not writable")
+    return p

@@ -1,0 +1,160 @@
+"""``prosthand simulate``: the paper's adaptive controller on a hand whose masses it does not know.
+
+With no arguments it runs the paper's scenario (Table 1 plan, 20 s, pi_hat(0) = 0)
+on the embedded hand, prints a table per joint and the identifiable parameter
+combinations estimated against true, and writes into ``--out`` (default
+``./prosthand-out``): ``results.npz`` and ``results.csv`` (time histories),
+``estimates.csv``, ``summary.json``, PNG plots (errors and angles per digit,
+torques, estimates) and ``scene.html`` (the motion, in a browser).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+from ..config import CONTROLLERS, PARAMS, load_config
+from ..errors import SimulationError
+from ..experiment import identifiable_estimates, run
+from ..model import load_hand
+from .._files import ensure_folder, write_atomic
+from ..simulation import ERROR_BOUND_DEG, SimulationResult
+
+
+def add_parser(sub) -> None:
+    from . import add_urdf_options
+
+    p = sub.add_parser("simulate", help="run the adaptive controller on the paper's scenario",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_urdf_options(p)
+    p.add_argument("--controller", choices=CONTROLLERS, default=None, help="control law (default: adaptive)")
+    p.add_argument("--params", choices=PARAMS, default=None,
+                   help="adaptive law's parameters: Pinocchio's 10 per body, or the closed-form base set")
+    p.add_argument("--duration", type=_positive_float, default=None, metavar="S", help="simulated time, s (default 20)")
+    p.add_argument("--config", metavar="FILE.toml", default=None, help="gains, plan, perturbations (see prosthand.config)")
+    p.add_argument("--mass-scale", type=_positive_float, default=None, metavar="X",
+                   help="scale every true mass and inertia by X (the controller is not told)")
+    p.add_argument("--seed", type=int, default=None, help="seed of the measurement noise")
+    p.add_argument("--out", default="prosthand-out", metavar="DIR", help="output folder (default ./prosthand-out)")
+    p.add_argument("--no-files", action="store_true", help="write nothing, print only")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run_command)
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
+    return value
+
+
+class _Progress:
+    """A one-line progress bar on stderr (only when stderr is a terminal)."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled and sys.stderr.isatty()
+        self.started = time.perf_counter()
+
+    def __call__(self, fraction: float) -> None:
+        if self.enabled:
+            bar = "#" * int(30 * fraction)
+            sys.stderr.write(f"\rsimulating [{bar:<30}] {100 * fraction:5.1f} %  {time.perf_counter() - self.started:5.1f} s")
+            sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\r" + " " * 70 + "\r")
+            sys.stderr.flush()
+
+
+def summary(result: SimulationResult, scenario: str, controller: str, params: str | None) -> dict:
+    """The JSON summary of a run (the shape other tools read)."""
+    metrics = result.metrics()
+    return {"scenario": scenario, "controller": controller, "params": params,
+            "duration_s": float(result.t[-1] - result.t[0]), "wall_time_s": result.metadata["wall_time_s"],
+            "steps": result.metadata["steps"],
+            "joints": [{"name": m.name, "digit": m.digit, "max_abs_err_after_1s_deg": m.max_abs_err_after_1s_deg,
+                        "settle_time_s": m.settle_time_s, "rms_err_deg": m.rms_err_deg,
+                        "peak_torque_Nm": m.peak_torque_Nm} for m in metrics],
+            "all_below_1deg_after_1s": all(m.max_abs_err_after_1s_deg < ERROR_BOUND_DEG for m in metrics),
+            "integrator": result.metadata.get("integrator"), "rejected_steps": result.metadata.get("rejected_steps")}
+
+
+def print_table(info: dict, estimates) -> None:
+    print(f"{info['scenario']} scenario, {info['controller']} control"
+          + (f" ({info['params']} parameters)" if info["params"] else "")
+          + f": {info['duration_s']:.3g} s simulated in {info['wall_time_s']:.2f} s wall, {info['steps']} steps")
+    print(f"\n{'joint':<14}{'digit':<8}{'max|e| after 1 s':>18}{'|e| < 1 deg from':>18}{'RMS e':>10}{'peak |tau|':>13}")
+    for j in info["joints"]:
+        settle = "never" if j["settle_time_s"] is None else f"{j['settle_time_s']:.3f} s"
+        print(f"{j['name']:<14}{j['digit']:<8}{j['max_abs_err_after_1s_deg']:>14.4f} deg{settle:>18}"
+              f"{j['rms_err_deg']:>6.3f} deg{j['peak_torque_Nm']:>9.4f} N m")
+    verdict = "yes" if info["all_below_1deg_after_1s"] else "NO"
+    print(f"\nevery joint below 1 deg after 1 s: {verdict}")
+    if estimates is not None:
+        names, history, true = estimates
+        print(f"\nidentifiable parameters (closed-form base set), final estimate against true:")
+        print(f"{'parameter':<18}{'true':>13}{'estimate':>13}{'ratio':>9}")
+        for name, t, e in zip(names, true, history[-1]):
+            ratio = f"{e / t:9.3f}" if abs(t) > 1e-15 else f"{'-':>9}"
+            print(f"{name:<18}{t:>13.4e}{e:>13.4e}{ratio}")
+
+
+def write_outputs(result: SimulationResult, info: dict, estimates, hand, folder: Path, *, scene: bool = True) -> list[Path]:
+    """Every output file of a run into `folder` (each written atomically)."""
+    from ..plots import plot_all
+
+    written = [result.save(folder / "results.npz"), result.to_csv(folder / "results.csv")]
+    if result.state.size:
+        written.append(result.estimates_to_csv(folder / "estimates.csv"))
+    written.append(write_atomic(folder / "summary.json", (json.dumps(info, indent=2) + "\n").encode()))
+    written += plot_all(result, folder, estimates)
+    if scene and result.t.size > 1:
+        from ..visualization import export_scene
+
+        written.append(export_scene(hand, folder / "scene.html", trajectory=(result.t, result.q)))
+    return written
+
+
+def run_command(args: argparse.Namespace) -> int:
+    config = load_config(args.config).with_options(controller=args.controller, params=args.params,
+                                                   duration=args.duration, seed=args.seed,
+                                                   mass_scale=args.mass_scale)
+    hand = load_hand(args.urdf, lenient_inertia=args.lenient_inertia)
+    folder = None if args.no_files else ensure_folder(args.out)
+    progress = _Progress(not (args.quiet or args.json))
+    try:
+        outcome = run(hand, config, progress=progress)
+    except SimulationError as exc:
+        progress.close()
+        if exc.partial is not None and folder is not None and exc.partial.t.size:
+            exc.partial.save(folder / "results_partial.npz")
+            exc.partial.to_csv(folder / "results_partial.csv")
+            raise SimulationError(f"{exc}; the results so far are in {folder}/results_partial.npz and .csv",
+                                  time=exc.time, joint=exc.joint) from None
+        raise
+    finally:
+        progress.close()
+    result = outcome.result
+    params = config.params if config.controller == "adaptive" else None
+    info = summary(result, outcome.scenario, config.controller, params)
+    estimates = identifiable_estimates(result, hand)
+    if not args.json:
+        print_table(info, estimates)
+        sys.stdout.flush()
+    if folder is not None:
+        info["outputs"] = [str(p) for p in write_outputs(result, info, estimates, hand, folder)]
+    if args.json:
+        print(json.dumps(info, indent=2))
+    elif folder is not None:
+        print(f"\nwrote {len(info['outputs'])} files into {folder}/: results.npz, results.csv, estimates.csv, "
+              "summary.json, errors_*.png, angles_*.png, torques.png, estimates.png, scene.html")
+    return 0

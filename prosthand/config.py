@@ -1,0 +1,203 @@
+"""The simulation's configuration: a validated dataclass, loadable from TOML.
+
+The default is the paper's scenario (REFERENCE.md). A TOML file overrides any
+part of it; unknown keys are errors (a typo must not silently fall back to a
+default). Every key, with its default::
+
+    controller = "adaptive"        # adaptive | computed-torque | pd
+    params = "standard"            # standard (Pinocchio, 10 per body) | base (closed form)
+
+    [gains]
+    Lambda = 10.0                  # 1/s, number or one per joint (hand joint order)
+    KD = 0.01                      # N m s/rad, number or one per joint
+    Gamma_inv = 3e-3               # adaptation rate, number or one per parameter
+    # Kp, Kv: computed torque (1/s^2, 1/s; default Lambda^2, 2 Lambda) and
+    # PD (N m/rad, N m s/rad; default KD Lambda, KD)
+
+    [plan]                         # the paper's Table 1; see prosthand.planning.PaperScenario.from_dict
+    tf = 20.0
+    [plan.thumb]
+    start = [0.035, 0.060]
+    end = [0.0495, 0.060]
+
+    [plant]
+    mass_scale = 1.0               # or a table: {little = 2.0, index_distal = 0.5}
+    inertia_scale = "mass"         # "mass" (same as mass_scale), a number, or a table
+    torque_limit = false           # saturate at the URDF's effort limits
+    noise_q = 0.0                  # rad (standard deviation)
+    noise_v = 0.0                  # rad/s
+    [plant.disturbance]            # tau_dis = bias + amplitude sin(2 pi frequency t + phase)
+    bias = 0.0
+    amplitude = 0.0
+    frequency = 0.0
+    phase = 0.0
+
+    [simulation]
+    duration = 20.0                # s
+    control = "continuous"         # continuous | sampled
+    rate = 1000.0                  # Hz, sampled control
+    dt = 1e-3                      # s, largest plant substep of sampled control
+    tolerance = 2e-3               # local error tolerance of the adaptive step (see SimulationOptions)
+    seed = 0
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+from .errors import ConfigError
+from .simulation import Disturbance, Perturbation, PlantOptions, SimulationOptions
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["GainsConfig", "SimulateConfig", "load_config", "CONTROLLERS", "PARAMS"]
+
+CONTROLLERS = ("adaptive", "computed-torque", "pd")
+PARAMS = ("standard", "base")
+
+
+@dataclass(frozen=True)
+class GainsConfig:
+    """Gains as configured (numbers or per-joint / per-parameter lists; checked when the law is built)."""
+
+    Lambda: Any = 10.0
+    KD: Any = 0.01
+    Gamma_inv: Any = 3e-3
+    Kp: Any = None
+    Kv: Any = None
+
+
+@dataclass(frozen=True)
+class SimulateConfig:
+    """Everything ``prosthand simulate`` runs (defaults: the paper's scenario).
+
+    Attributes:
+        controller: "adaptive", "computed-torque" or "pd".
+        params: "standard" or "base" (the adaptive law's parameterisation).
+        gains: :class:`GainsConfig`.
+        plan: The ``[plan]`` table, passed to ``PaperScenario.from_dict`` (empty: the paper's).
+        plant: :class:`~prosthand.simulation.PlantOptions`.
+        simulation: :class:`~prosthand.simulation.SimulationOptions`.
+    """
+
+    controller: str = "adaptive"
+    params: str = "standard"
+    gains: GainsConfig = field(default_factory=GainsConfig)
+    plan: Mapping[str, Any] = field(default_factory=dict)
+    plant: PlantOptions = field(default_factory=PlantOptions)
+    simulation: SimulationOptions = field(default_factory=lambda: SimulationOptions(tolerance=2e-3))
+
+    def __post_init__(self) -> None:
+        if self.controller not in CONTROLLERS:
+            raise ConfigError("controller", f"expected one of {', '.join(CONTROLLERS)}", self.controller)
+        if self.params not in PARAMS:
+            raise ConfigError("params", f"expected one of {', '.join(PARAMS)}", self.params)
+
+    def with_options(self, **changes: Any) -> "SimulateConfig":
+        """A copy with command-line overrides (None values are ignored): controller, params,
+        duration, seed, mass_scale."""
+        out = self
+        for key, value in changes.items():
+            if value is None:
+                continue
+            if key in ("controller", "params"):
+                out = replace(out, **{key: value})
+            elif key in ("duration", "seed"):
+                out = replace(out, simulation=replace(out.simulation, **{key: value}))
+            elif key == "mass_scale":
+                out = replace(out, plant=replace(out.plant, perturbation=replace(
+                    out.plant.perturbation, mass_scale=value)))
+            else:
+                raise ConfigError(key, "is not an option of the simulation")
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """The configuration as plain data (stored with the results)."""
+        pert, dist = self.plant.perturbation, self.plant.disturbance
+        return {"controller": self.controller, "params": self.params,
+                "gains": {f.name: getattr(self.gains, f.name) for f in fields(self.gains)},
+                "plan": dict(self.plan),
+                "plant": {"mass_scale": pert.mass_scale, "inertia_scale": pert.inertia_scale or "mass",
+                          "torque_limit": self.plant.torque_limit, "noise_q": self.plant.noise_q,
+                          "noise_v": self.plant.noise_v,
+                          "disturbance": {f.name: getattr(dist, f.name) for f in fields(dist)}},
+                "simulation": {f.name: getattr(self.simulation, f.name) for f in fields(self.simulation)}}
+
+
+def _table(parent: str, data: Any, allowed: tuple[str, ...]) -> dict[str, Any]:
+    if not isinstance(data, Mapping):
+        raise ConfigError(parent, f"expected a table, got {type(data).__name__}", data)
+    unknown = [k for k in data if k not in allowed]
+    if unknown:
+        raise ConfigError(f"{parent}.{unknown[0]}" if parent else unknown[0],
+                          f"unknown key; expected one of {', '.join(allowed)}", unknown[0])
+    return dict(data)
+
+
+def _number(key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(key, f"expected a number, got {value!r}", value)
+    return float(value)
+
+
+def _scale(key: str, value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _number(f"{key}.{k}", v) for k, v in value.items()}
+    return _number(key, value)
+
+
+def from_dict(data: Mapping[str, Any], *, source: str = "<dict>") -> SimulateConfig:
+    """A :class:`SimulateConfig` from TOML-shaped data (keys as in the module docstring)."""
+    top = _table("", data, ("controller", "params", "gains", "plan", "plant", "simulation"))
+    default = SimulateConfig()
+    gains = GainsConfig(**_table("gains", top.get("gains", {}), tuple(f.name for f in fields(GainsConfig))))
+    plant_t = _table("plant", top.get("plant", {}), ("mass_scale", "inertia_scale", "torque_limit", "noise_q",
+                                                       "noise_v", "disturbance"))
+    inertia = plant_t.get("inertia_scale", "mass")
+    pert = Perturbation(mass_scale=_scale("plant.mass_scale", plant_t.get("mass_scale", 1.0)),
+                        inertia_scale=None if inertia == "mass" else _scale("plant.inertia_scale", inertia))
+    dist_t = _table("plant.disturbance", plant_t.get("disturbance", {}), tuple(f.name for f in fields(Disturbance)))
+    torque_limit = plant_t.get("torque_limit", False)
+    if not isinstance(torque_limit, bool):
+        raise ConfigError("plant.torque_limit", "expected true or false", torque_limit)
+    noise = {k: _number(f"plant.{k}", plant_t.get(k, 0.0)) for k in ("noise_q", "noise_v")}
+    if min(noise.values()) < 0:
+        raise ConfigError("plant.noise", "standard deviations must be >= 0", noise)
+    plant = PlantOptions(perturbation=pert, disturbance=Disturbance(**dist_t), torque_limit=torque_limit, **noise)
+    sim_t = _table("simulation", top.get("simulation", {}), tuple(f.name for f in fields(SimulationOptions)))
+    simulation = replace(default.simulation, **sim_t)
+    plan = top.get("plan", {})
+    if not isinstance(plan, Mapping):
+        raise ConfigError("plan", "expected a table", plan)
+    try:
+        return SimulateConfig(controller=top.get("controller", default.controller),
+                              params=top.get("params", default.params), gains=gains, plan=dict(plan),
+                              plant=plant, simulation=simulation)
+    except TypeError as exc:
+        raise ConfigError(source, f"invalid configuration ({exc})") from None
+
+
+def load_config(path: str | Path | None) -> SimulateConfig:
+    """Read a TOML configuration file (``None``: the defaults).
+
+    Raises:
+        ConfigError: Unreadable file, TOML syntax error, unknown key or invalid value.
+    """
+    if path is None:
+        return SimulateConfig()
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(str(path), f"cannot read the configuration ({exc})", str(path)) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(str(path), f"invalid TOML ({exc})", str(path)) from None
+    return from_dict(data, source=str(path))

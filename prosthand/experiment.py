@@ -1,0 +1,169 @@
+"""Assemble and run a configured experiment: plant, plan, controller, simulation.
+
+This is what ``prosthand simulate`` runs, as a Python API::
+
+    from prosthand import load_hand
+    from prosthand.experiment import run
+    outcome = run(load_hand())            # the paper's scenario
+    outcome.result.metrics()              # per joint: errors, settle time, peak torque
+
+The plant is the URDF's model with the configured perturbation; the controller
+is built from a *separate* model whose parameter values it never reads (the
+adaptive law uses only its regressor's structure and starts from pi_hat = 0;
+computed torque is the known-parameter baseline and gets the true plant).
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import platform
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from .config import SimulateConfig
+from .control import AdaptiveController, ComputedTorqueController, Controller, Gains, PDController
+from .errors import ChainError, ConfigError, URDFError
+from .model import Hand, default_urdf_path
+from .planning import PAPER, JointCubicPlan, JointPlan, PaperScenario, paper_plan
+from .simulation import SimulationResult, perturbed_hand, simulate
+
+__all__ = ["Outcome", "build_plan", "build_controller", "run", "package_versions", "identifiable_estimates"]
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """A finished run: the result, and what produced it.
+
+    Attributes:
+        result: The :class:`~prosthand.simulation.SimulationResult`.
+        plan: The joint plan tracked. scenario: "paper" or "joint-cubic".
+        plant: The true (perturbed) model. controller: The law.
+    """
+
+    result: SimulationResult
+    plan: JointPlan
+    scenario: str
+    plant: Hand
+    controller: Controller
+
+
+def build_plan(hand: Hand, config: SimulateConfig) -> tuple[JointPlan, str]:
+    """The paper's task-space plan when the hand has the paper's digits, else a joint-space cubic.
+
+    The joint-space cubic goes from 25 % to 75 % of every joint's range over the
+    plan's [t0, tf] (inside the limits by construction); the plant starts at its start.
+    """
+    scenario = PaperScenario.from_dict(config.plan, base=PAPER) if config.plan else PAPER
+    if set(scenario.digits) <= set(hand.digits):
+        try:
+            return paper_plan(hand, scenario), "paper"
+        except ChainError:
+            if config.plan:
+                raise
+    lo, hi = hand.lower, hand.upper
+    return JointCubicPlan(hand.joint_names, lo + 0.25 * (hi - lo), lo + 0.75 * (hi - lo),
+                          scenario.t0, scenario.tf), "joint-cubic"
+
+
+def build_controller(hand: Hand, config: SimulateConfig) -> Controller:
+    """The configured law on `hand` (the adaptive law uses only its structure)."""
+    g = config.gains
+    if config.controller == "pd":
+        kp = g.Kp if g.Kp is not None else np.asarray(g.KD, dtype=float) * np.asarray(g.Lambda, dtype=float)
+        return PDController(hand.nv, Kp=kp, Kd=g.Kv if g.Kv is not None else g.KD)
+    if config.controller == "computed-torque":
+        return ComputedTorqueController(hand, Lambda=g.Lambda, Kp=g.Kp, Kv=g.Kv)
+    if config.params == "base":
+        from .dynamics import ClosedFormHand
+
+        try:
+            dynamics = ClosedFormHand(hand)
+        except ChainError as exc:
+            raise ConfigError("params", f"'base' needs planar chains of revolute joints ({exc}); "
+                              "use params = 'standard'", "base") from None
+    else:
+        dynamics = hand
+    gains = Gains.create(hand.nv, dynamics.n_parameters, Lambda=g.Lambda, KD=g.KD, Gamma_inv=g.Gamma_inv)
+    return AdaptiveController(dynamics, gains)
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of Python and the packages a run depends on."""
+    out = {"python": platform.python_version()}
+    for name in ("prosthand", "pin", "numpy", "example-robot-data", "meshcat", "matplotlib"):
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def run(hand: Hand, config: SimulateConfig = SimulateConfig(), *,
+        progress: Callable[[float], None] | None = None) -> Outcome:
+    """Build the plant, plan and controller of `config` on `hand` and simulate.
+
+    Raises:
+        ConfigError: An invalid option for this hand. SimulationError: the run failed
+            (its ``partial`` holds the results so far).
+    """
+    plant = perturbed_hand(hand, config.plant.perturbation)
+    plan, scenario = build_plan(hand, config)
+    # The adaptive law gets the URDF's structure (it never reads its values); the
+    # computed-torque baseline is the ideal one: it knows the true plant.
+    controller = build_controller(plant if config.controller == "computed-torque" else hand, config)
+    true_state = _true_state(plant, config)
+    options = config.simulation
+    if scenario == "joint-cubic" and options.q0 is None:
+        options = replace(options, q0=tuple(plan.sample(plan.t0)[0][0]))
+    metadata = {"scenario": scenario, "params": config.params if config.controller == "adaptive" else None,
+                "urdf": _urdf_record(hand), "config": config.to_dict(), "versions": package_versions(),
+                "true_state": true_state}
+    result = simulate(plant, controller, plan, options, config.plant, progress=progress, metadata=metadata)
+    return Outcome(result, plan, scenario, plant, controller)
+
+
+def _urdf_record(hand: Hand) -> str:
+    """The URDF to record with results: "" for the embedded hand (portable across machines)."""
+    try:
+        embedded = Path(hand.urdf_path).resolve() == default_urdf_path().resolve()
+    except (OSError, URDFError):
+        embedded = False
+    return "" if embedded else str(Path(hand.urdf_path).resolve())
+
+
+def _true_state(plant: Hand, config: SimulateConfig) -> np.ndarray:
+    if config.controller != "adaptive":
+        return np.zeros(0)
+    if config.params == "base":
+        from .dynamics import ClosedFormHand
+
+        return ClosedFormHand(plant).parameters()
+    return plant.parameters()
+
+
+def identifiable_estimates(result: SimulationResult, hand: Hand) -> tuple[list[str], np.ndarray, np.ndarray] | None:
+    """The identifiable parameter combinations (the closed-form base parameters) over time, and their truth.
+
+    For ``params = "base"`` these are the estimates themselves; for ``"standard"``
+    they are ``K pi_hat`` with the base map K (``ClosedFormHand.base_map``).
+
+    Returns:
+        (names, history (N, k), true (k,)), or ``None`` when nothing was estimated or
+        the hand has no planar closed form (e.g. the Allegro hand).
+    """
+    if result.state.size == 0 or result.true_state.size == 0:
+        return None
+    from .dynamics import ClosedFormHand
+
+    try:
+        closed = ClosedFormHand(hand)
+    except ChainError:
+        return None
+    history, true = result.state, result.true_state
+    if result.metadata.get("params") == "standard":
+        k = closed.base_map()
+        history, true = history @ k.T, k @ true
+    return closed.parameter_names(), history, true
