@@ -37,7 +37,7 @@ default). Every key, with its default::
     control = "continuous"         # continuous | sampled
     rate = 1000.0                  # Hz, sampled control
     dt = 1e-3                      # s, largest plant substep of sampled control
-    tolerance = 2e-3               # local error tolerance of the adaptive step (see SimulationOptions)
+    tolerance = 3e-4               # local error tolerance of the adaptive step (see SimulationOptions)
     seed = 0
 """
 
@@ -92,7 +92,7 @@ class SimulateConfig:
     gains: GainsConfig = field(default_factory=GainsConfig)
     plan: Mapping[str, Any] = field(default_factory=dict)
     plant: PlantOptions = field(default_factory=PlantOptions)
-    simulation: SimulationOptions = field(default_factory=lambda: SimulationOptions(tolerance=2e-3))
+    simulation: SimulationOptions = field(default_factory=SimulationOptions)
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:

@@ -148,7 +148,9 @@ def identifiable_estimates(result: SimulationResult, hand: Hand) -> tuple[list[s
     """The identifiable parameter combinations (the closed-form base parameters) over time, and their truth.
 
     For ``params = "base"`` these are the estimates themselves; for ``"standard"``
-    they are ``K pi_hat`` with the base map K (``ClosedFormHand.base_map``).
+    they are ``K pi_hat`` with the base map K of the full structural base set (3 per
+    link, ``ClosedFormHand(hand, lateral=True).base_map()``), which is exact for any
+    standard vector: the estimate's first moments across the links show too.
 
     Returns:
         (names, history (N, k), true (k,)), or ``None`` when nothing was estimated or
@@ -158,12 +160,13 @@ def identifiable_estimates(result: SimulationResult, hand: Hand) -> tuple[list[s
         return None
     from .dynamics import ClosedFormHand
 
+    standard = result.metadata.get("params") == "standard"
     try:
-        closed = ClosedFormHand(hand)
+        closed = ClosedFormHand(hand, lateral=True if standard else None)
     except ChainError:
         return None
     history, true = result.state, result.true_state
-    if result.metadata.get("params") == "standard":
+    if standard:
         k = closed.base_map()
         history, true = history @ k.T, k @ true
     return closed.parameter_names(), history, true

@@ -104,6 +104,8 @@ def print_table(info: dict, estimates) -> None:
         print(f"\nidentifiable parameters (closed-form base set), final estimate against true:")
         print(f"{'parameter':<18}{'true':>13}{'estimate':>13}{'ratio':>9}")
         for name, t, e in zip(names, true, history[-1]):
+            if abs(t) <= 1e-15 and abs(e) <= 1e-15:
+                continue  # a combination that is zero and stays zero (e.g. MY on an on-axis hand, PD)
             ratio = f"{e / t:9.3f}" if abs(t) > 1e-15 else f"{'-':>9}"
             print(f"{name:<18}{t:>13.4e}{e:>13.4e}{ratio}")
 

@@ -61,8 +61,12 @@ class SimulationOptions:
             rate (Hz) and held in between (band-limited noise, independent of the steps).
         q0: (nv,) initial joint angles, rad (default zeros, the paper's); v0: (nv,) rad/s.
         max_speed: A joint speed above this (rad/s) is a blow-up.
-        tolerance: Local error tolerance of the adaptive step (continuous control):
-            tolerance rad on q and tolerance / velocity_scale rad/s on q_dot, per step.
+        tolerance: Local error tolerance of the adaptive step (continuous control), on
+            the embedded IMEX Euler estimate: `tolerance` rad on q and
+            `tolerance / velocity_scale` rad/s on q_dot (filtered through the stage solve),
+            per step. The default keeps the paper's scenario (standard parameters) within
+            0.002 deg of a converged run; the base-parameter transient needs about 1e-4
+            with velocity_scale 0.3 for the same (``benchmarks/bench_closed_loop.py``).
         velocity_scale: See `tolerance`, s.
         initial_step, max_step: Step size bounds, s. max_growth: largest step growth factor.
         fixed_step: If set, integrate with this fixed step (s) and no error control
@@ -82,10 +86,10 @@ class SimulationOptions:
     q0: tuple[float, ...] | None = None
     v0: tuple[float, ...] | None = None
     max_speed: float = 1e4
-    tolerance: float = 1e-7
+    tolerance: float = 3e-4
     velocity_scale: float = 0.01
     initial_step: float = 1e-5
-    max_step: float = 0.01
+    max_step: float = 0.05
     max_growth: float = 2.0
     fixed_step: float | None = None
     jacobian_every: int = 20
@@ -228,8 +232,9 @@ def _check_law(tau: np.ndarray, accel: np.ndarray, t: float, names: list[str]):
     """None, or (message, time, joint) when the law's torque or the plant's acceleration is non-finite."""
     if np.isfinite(tau).all() and np.isfinite(accel).all():
         return None
-    k = int(np.flatnonzero(~np.isfinite(tau) | ~np.isfinite(accel))[0])
-    return (f"non-finite {'torque from the controller' if not np.isfinite(tau[k]) else 'acceleration'} at "
+    bad_tau = ~np.isfinite(tau)  # a bad torque is the cause; the accelerations of its digit follow
+    k = int(np.flatnonzero(bad_tau if bad_tau.any() else ~np.isfinite(accel))[0])
+    return (f"non-finite {'torque from the controller' if bad_tau.any() else 'acceleration'} at "
             f"t = {t:.6g} s, joint '{names[k]}' (tau = {tau[k]}, acceleration = {accel[k]})", t, names[k])
 
 
@@ -332,8 +337,10 @@ def _continuous(hand: Hand, controller: Controller, plan, options, plant, q, v, 
             # Embedded IMEX Euler (explicit at t, implicit at t + h): an O(h^2) local error estimate.
             # The velocity part is filtered through the stage solve (Shampine's device): its stiff
             # components, damped by the L-stable implicit part, do not shrink the step.
+            # The estimate's error enters as the velocity change it would cause within the step.
+            ds = s3 - s - h * se1 - (s3 - s_star3) / g
             err = max(np.abs(q3 - q - h * v3).max() / atol_q,
-                      np.abs(solve @ (v3 - v - h * fe1 - (v3 - v_star3) / g)).max() / atol_v)
+                      np.abs(solve @ (v3 - v - h * fe1 - (v3 - v_star3) / g + h * (Bs @ ds))).max() / atol_v)
             if not err < 1e10:  # NaN included
                 err = 1e10
             factor = min(options.max_growth, max(0.2, 0.9 / math.sqrt(max(err, 1e-10))))
