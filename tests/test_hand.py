@@ -414,3 +414,25 @@ def test_parser_agrees_with_yourdfpy(name, request):
             link = fixed.parent
         built = hand.model.jointPlacements[hand.model.getJointId(joint.name)]
         np.testing.assert_allclose(built.homogeneous, placement, rtol=0, atol=1e-14)
+
+
+def test_geometry_models_hold_the_urdf_shapes(hand):
+    """Visual and collision models: the palm box and one cylinder per link, radius 0.010 m, length L."""
+    import pinocchio as pin
+
+    lengths = hand.link_lengths()
+    for kind in ("visual", "collision"):
+        geom = hand.geometry_model(kind)
+        assert geom is hand.geometry_model(kind)  # built once
+        assert geom.ngeoms == 1 + hand.nv
+        for obj in geom.geometryObjects:
+            frame = hand.model.frames[obj.parentFrame].name
+            if frame == "palm":
+                continue
+            assert obj.geometry.radius == pytest.approx(0.010)
+            assert 2 * obj.geometry.halfLength == pytest.approx(lengths[frame])
+    with pytest.raises(InputError, match="kind"):
+        hand.geometry_model("inertial")
+    with pytest.raises(InputError, match="sub-model"):
+        hand.digit("index").geometry_model()
+    assert isinstance(pin.GeometryModel(), type(hand.geometry_model()))

@@ -92,6 +92,8 @@ class Hand:
     * ``fingertip_frames``: digit name to the name of its distal frame.
     * ``lower``, ``upper`` (nq,): position limits (rad or m); ``effort`` (N m or N),
       ``velocity`` (rad/s or m/s).
+    * :meth:`geometry_model` (``"visual"`` or ``"collision"``): Pinocchio's geometry models,
+      built on first use.
     """
 
     def __init__(self, model: pin.Model, description: URDFDescription) -> None:
@@ -126,6 +128,7 @@ class Hand:
         self._model_down.gravity = pin.Motion(-0.5 * model.gravity.linear, np.zeros(3))
         self._data_up, self._data_down = self._model_up.createData(), self._model_down.createData()
         self._digit_hands: dict[str, Hand] = {}
+        self._geometry: dict[str, pin.GeometryModel] = {}
 
     # structure ----------------------------------------------------------------------------------
     def _descends(self, joint: int, ancestor: int) -> bool:
@@ -317,6 +320,48 @@ class Hand:
             reduced.gravity = self.model.gravity
             self._digit_hands[name] = Hand(reduced, self.description)
         return self._digit_hands[name]
+
+    def geometry_model(self, kind: str = "visual") -> pin.GeometryModel:
+        """Pinocchio's ``"visual"`` or ``"collision"`` geometry model, built on first use (meshes are read then).
+
+        Raises:
+            URDFError: A mesh the URDF names is missing, unreadable or not a mesh (naming the link and file).
+            InputError: `kind` is neither, or this Hand is a sub-model (:meth:`digit`).
+        """
+        if kind not in ("visual", "collision"):
+            raise InputError("kind", f"expected 'visual' or 'collision', got {kind!r}", kind)
+        if kind not in self._geometry:
+            movable = sum(j.type in ("revolute", "prismatic") for j in self.description.joints.values())
+            if self.model.njoints - 1 != movable:
+                raise InputError("hand", f"has {self.model.njoints - 1} of the URDF's {movable} joints (a sub-model "
+                                 "such as Hand.digit()); use the whole hand", self)
+            self._geometry[kind] = self._build_geometry(kind)
+        return self._geometry[kind]
+
+    def _build_geometry(self, kind: str) -> pin.GeometryModel:
+        for mesh in self.description.meshes:
+            if mesh.kind != kind:
+                continue
+            where = f"link '{mesh.link}'"
+            if not mesh.path.is_file():
+                raise URDFError(self.urdf_path, f"{kind} mesh '{mesh.filename}' is missing: no file {mesh.path}",
+                                element=where, value=mesh.filename)
+            try:
+                with open(mesh.path, "rb") as stream:
+                    stream.read(1)
+            except OSError as exc:
+                raise URDFError(self.urdf_path, f"{kind} mesh '{mesh.filename}' cannot be read ({mesh.path}: "
+                                f"{exc.strerror or exc})", element=where, value=mesh.filename) from None
+        gtype = pin.GeometryType.VISUAL if kind == "visual" else pin.GeometryType.COLLISION
+        try:
+            return pin.buildGeomFromUrdfString(self.model, self.description.xml, gtype)
+        except (RuntimeError, ValueError) as exc:  # e.g. a mesh file assimp cannot parse
+            lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+            detail = next((line[len("message:"):].strip() for line in lines if line.startswith("message:")),
+                          lines[-1] if lines else type(exc).__name__)
+            links = [f"link '{m.link}'" for m in self.description.meshes if m.kind == kind and str(m.path) in detail]
+            raise URDFError(self.urdf_path, f"Pinocchio could not load the {kind} geometry ({detail})",
+                            element=links[0] if links else None) from None
 
     def __repr__(self) -> str:
         digits = ", ".join(f"{d}: {len(j)}" for d, j in self.digits.items())

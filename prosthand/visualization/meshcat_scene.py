@@ -102,36 +102,8 @@ def _colour(rgba) -> mg.MeshPhongMaterial:
     return mg.MeshPhongMaterial(color=(red << 16) | (green << 8) | blue, opacity=float(rgba[3]))
 
 
-def _check_meshes(hand: Hand) -> None:
-    for mesh in hand.description.meshes:
-        if mesh.kind != "visual":
-            continue
-        if not mesh.path.is_file():
-            raise URDFError(hand.urdf_path, f"visual mesh '{mesh.filename}' is missing: no file {mesh.path}",
-                            element=f"link '{mesh.link}'", value=mesh.filename)
-        try:
-            with open(mesh.path, "rb") as stream:
-                stream.read(1)
-        except OSError as exc:
-            raise URDFError(hand.urdf_path, f"visual mesh '{mesh.filename}' cannot be read ({mesh.path}: "
-                            f"{exc.strerror or exc})", element=f"link '{mesh.link}'", value=mesh.filename) from None
-
-
 def _geometry_model(hand: Hand) -> pin.GeometryModel:
-    movable = sum(j.type in ("revolute", "prismatic") for j in hand.description.joints.values())
-    if hand.model.njoints - 1 != movable:
-        raise InputError("hand", f"has {hand.model.njoints - 1} of the URDF's {movable} joints (a sub-model such as "
-                         "Hand.digit()); export the whole hand", hand)
-    _check_meshes(hand)
-    try:
-        return pin.buildGeomFromUrdfString(hand.model, hand.description.xml, pin.GeometryType.VISUAL)
-    except (RuntimeError, ValueError) as exc:  # e.g. a mesh file assimp cannot parse
-        lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
-        detail = next((line[len("message:"):].strip() for line in lines if line.startswith("message:")),
-                      lines[-1] if lines else type(exc).__name__)
-        links = [f"link '{m.link}'" for m in hand.description.meshes if m.kind == "visual" and str(m.path) in detail]
-        raise URDFError(hand.urdf_path, f"Pinocchio could not load the visual geometry ({detail})",
-                        element=links[0] if links else None) from None
+    return hand.geometry_model("visual")
 
 
 def _mesh_geometry(obj: pin.GeometryObject, link: str, urdf: str) -> tuple[mg.Geometry, np.ndarray]:
