@@ -88,6 +88,12 @@ def summary(result: SimulationResult, scenario: str, controller: str, params: st
             "integrator": result.metadata.get("integrator"), "rejected_steps": result.metadata.get("rejected_steps")}
 
 
+def limit_report(plan, hand) -> list[dict]:
+    """The plan's joint-limit violations (reported, never clamped), as JSON-able rows (rad, s)."""
+    return [{"joint": v.joint, "bound": v.bound, "limit": v.limit, "t_start": v.t_start, "t_end": v.t_end,
+             "worst_excess": v.worst_excess, "text": str(v)} for v in plan.limit_report(hand)]
+
+
 def print_table(info: dict, estimates) -> None:
     print(f"{info['scenario']} scenario, {info['controller']} control"
           + (f" ({info['params']} parameters)" if info["params"] else "")
@@ -99,6 +105,10 @@ def print_table(info: dict, estimates) -> None:
               f"{j['rms_err_deg']:>6.3f} deg{j['peak_torque_Nm']:>9.4f} N m")
     verdict = "yes" if info["all_below_1deg_after_1s"] else "NO"
     print(f"\nevery joint below 1 deg after 1 s: {verdict}")
+    if info.get("plan_limit_violations"):
+        print("the plan leaves the joint limits (reported, not clamped; the plant has no joint stops):")
+        for v in info["plan_limit_violations"]:
+            print(f"  {v['text']}")
     if estimates is not None:
         names, history, true = estimates
         print(f"\nidentifiable parameters (closed-form base set), final estimate against true:")
@@ -148,6 +158,7 @@ def run_command(args: argparse.Namespace) -> int:
     result = outcome.result
     params = config.params if config.controller == "adaptive" else None
     info = summary(result, outcome.scenario, config.controller, params)
+    info["plan_limit_violations"] = limit_report(outcome.plan, hand)
     estimates = identifiable_estimates(result, hand)
     if not args.json:
         print_table(info, estimates)
