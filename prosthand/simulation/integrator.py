@@ -1,38 +1,44 @@
-"""The closed loop's integrator: IMEX Runge-Kutta ARS(2,2,2), linearly implicit in the stiff feedback.
+"""The closed loop's integrator: IMEX Runge-Kutta ARS(2,2,2), linearly implicit in the law's stiff part.
 
 Why: the closed loop is stiff. The adaptive law's damping K_D r acts on the
-distal links' tiny inertias, a pole near K_D / ZZ_3 ~ 2800 1/s, while the motion
-itself is slow (Lambda = 10 1/s, a 20 s plan); explicit RK4 diverges for
-dt >= 5e-4 s. The stiff part is the law's *linear* feedback,
-tau = -Kq q - Kv v + (rest), which each controller declares
-(``Controller.feedback_gains``). With M_n = M(q_n) frozen over a step, split
+distal links' tiny inertias (a pole near K_D / ZZ_3 ~ 2800 1/s), its model term
+M_hat(q) (qd_ddot + Lambda e_dot) is a velocity feedback Lambda M_hat whose
+estimated inertias grow to hundreds of times the true ones (the fastest pole
+reaches ~ -14600 1/s on the paper's scenario), and the adaptation loop itself,
+at a rate Gamma^-1 |Y|^2 / K_D, is stiff while the errors are large. The motion
+is slow (Lambda = 10 1/s, a 20 s plan); explicit RK4 diverges for dt >= 5e-4 s.
 
-    f_I(q, v) = [ v ;  -M_n^-1 (Kv v + Kq q) ]       (implicit, linear)
-    f_E(x)    = f(x) - f_I(q, v)                      (explicit: what remains)
+How: each controller returns its torque and state derivative with their linear
+part (``Controller.linearize``): tau ~ Tq q + Tv v + Ts s, s_dot ~ Sq q + Sv v
+(for the adaptive law, Tq and Tv by digit-parallel finite differences, Ts = Y,
+Sq, Sv = -Gamma^-1 Y^T (Lambda, 1)). With M_n = M(q_n)^-1 frozen over a step, split
 
-so f_E + f_I = f exactly (the split is consistent whatever M_n is), and integrate
-with Ascher, Ruuth and Spiteri's ARS(2,2,2) (Appl. Numer. Math. 25, 1997):
-second order, its implicit part L-stable, its last stage the step's result.
-Each step costs two evaluations of the controller and the forward dynamics,
-one computeMinverse and one small linear solve; the implicit stages reduce to
+    f_I(q, v, s) = [ v ;  M_n^-1 (Tq q + Tv v + Ts s) ;  Sq q + Sv v ]   (implicit, linear)
+    f_E(x)       = f(x) - f_I(x)                                      (explicit: what remains)
 
-    (I + h g M_n^-1 (Kv + h g Kq)) v_i = v* - h g M_n^-1 Kq q*,   q_i = q* + h g v_i.
+so f_E + f_I = f exactly (the split is consistent whatever the frozen matrices
+are; only stability depends on them), and integrate with Ascher, Ruuth and
+Spiteri's ARS(2,2,2) (Appl. Numer. Math. 25, 1997): second order, its implicit
+part L-stable, its last stage the step's result. Each step costs two evaluations
+of the law and of the forward dynamics, one computeMinverse and one small
+linear solve. Steps are adaptive: the embedded IMEX Euler solution (explicit at
+t, implicit at t + h) gives an O(h^2) estimate, its velocity part filtered
+through the stage solve (Shampine's device) so that damped stiff components do
+not shrink the step.
 
-Accuracy is measured, not assumed: ``benchmarks/bench_closed_loop.py`` and the
-tests compare against a run with a 16 times smaller step (the method converges
-at second order, so this reference is ~256 times more accurate).
+Accuracy is measured, not assumed: the tests prove second-order convergence on
+fixed steps and compare the default tolerance with much tighter runs;
+``benchmarks/bench_closed_loop.py`` reports the deviation from a converged run.
 """
 
 from __future__ import annotations
 
 import math
 
-__all__ = ["GAMMA", "DELTA", "STAGE_TIMES", "EXPLICIT", "IMPLICIT", "NAME"]
+__all__ = ["GAMMA", "DELTA", "NAME"]
 
 NAME = "IMEX ARS(2,2,2), linearly implicit in the law's Jacobian, adaptive step (embedded IMEX Euler estimate)"
+# ARS(2,2,2): implicit tableau [[0, 0, 0], [0, g, 0], [0, 1 - g, g]], explicit [[0, 0, 0], [g, 0, 0],
+# [d, 1 - d, 0]], stage times (0, g, 1); both methods' weights are their last rows.
 GAMMA = 1.0 - 1.0 / math.sqrt(2.0)
 DELTA = 1.0 - 1.0 / (2.0 * GAMMA)
-STAGE_TIMES = (0.0, GAMMA, 1.0)
-# Butcher tableaux (row i: coefficients of stages 0..i-1 for explicit, 0..i for implicit).
-EXPLICIT = ((), (GAMMA,), (DELTA, 1.0 - DELTA))
-IMPLICIT = ((), (0.0, GAMMA), (0.0, 1.0 - GAMMA, GAMMA))
