@@ -53,7 +53,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     with warnings.catch_warnings():
-        warnings.simplefilter("always")
+        warnings.simplefilter("always", UserWarning)  # prosthand's (URDF, sampled control), each shown
+        warnings.simplefilter("ignore", DeprecationWarning)  # the dependencies' own, not for our users
         warnings.showwarning = _one_line_warning
         try:
             return int(args.func(args) or 0)
