@@ -84,12 +84,15 @@ def test_default_tolerance_meets_the_accuracy_target(hand, plan):
 
 
 def test_reference_table_reproduces_the_plan(hand, plan):
-    table = ReferenceTable(plan, 0.0, 20.0, 2e-3)
+    table = ReferenceTable(plan, 0.0, 20.0)
     t = np.random.default_rng(3).uniform(0, 20, 200)
     got = table.sample(t)
     want = plan.sample(t)
-    for g, w, scale in zip(got, want, (1e-10, 1e-8, 1e-6)):
+    for g, w, scale in zip(got, want, (1e-12, 1e-10, 1e-8)):
         np.testing.assert_allclose(g, w, atol=scale)
+    for k, ti in enumerate(t[:20]):  # the scalar evaluation the integrator uses is the same
+        for g, w in zip(table(float(ti)), got):
+            np.testing.assert_allclose(g, w[k], rtol=1e-13, atol=1e-15)
 
 
 @pytest.mark.slow

@@ -75,8 +75,11 @@ class AdaptiveController(Controller):
         return self.pi0.copy()
 
     def output(self, q, v, qd, qd_dot, qd_ddot, state):
-        _, _, r, qr_dot, qr_ddot = tracking_errors(q, v, qd, qd_dot, qd_ddot, self._Lambda)
-        y = self._regressor(q, v, qr_dot, qr_ddot)
+        # tracking_errors() inlined: this is the closed loop's hot path
+        lam = self._Lambda
+        qr_dot = qd_dot + lam * (qd - q)
+        r = qr_dot - v
+        y = self._regressor(q, v, qr_dot, qd_ddot + lam * (qd_dot - v))
         return y @ state + self._KD * r, self._gain_vec(r @ y)
 
     def linearize(self, q, v, qd, qd_dot, qd_ddot, state, *, torque_jacobian=True):

@@ -6,8 +6,10 @@ times but costly per call, so the simulator samples the plan once on a uniform
 grid and interpolates each interval with the quintic that matches qd, qd_dot and
 qd_ddot at both ends (so the table reproduces the plan exactly at the knots, and
 its first two derivatives are continuous everywhere). The interpolation error is
-bounded by dt^6 / 46080 max|qd^(6)| (a few 1e-18 rad for the paper's plan at the
-default 2 ms spacing) and is measured in the tests against the plan itself.
+bounded by dt^6 / 46080 max|qd^(6)|; on the paper's plan, at the default 20 ms
+spacing, the table is within 7e-15 rad, 2e-12 rad/s and 3e-10 rad/s^2 of the plan
+(a finer spacing amplifies the round-off in the plan's own derivatives: 2e-8 rad/s^2
+at 2 ms). The tests measure it against the plan itself.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ class ReferenceTable:
         spacing: Knot spacing, s (rounded so that the knots divide the span).
     """
 
-    def __init__(self, plan, t0: float, t_end: float, spacing: float = 2e-3) -> None:
+    def __init__(self, plan, t0: float, t_end: float, spacing: float = 0.02) -> None:
         n = max(1, int(np.ceil((t_end - t0) / spacing - 1e-9)))
         self.t0, self.h = float(t0), (t_end - t0) / n
         self.n = n
@@ -46,18 +48,31 @@ class ReferenceTable:
         stacked = np.stack([p[:-1], v[:-1] * h, a[:-1] * h * h, p[1:], v[1:] * h, a[1:] * h * h], axis=1)
         self.coeffs = np.einsum("kj,ijn->ikn", _B, stacked)  # (n, 6, nv): coefficients of s^k
         k = np.arange(6)
-        self._d1 = k[1:, None] * self.coeffs[:, 1:] / h  # coefficients of s^(k-1) for d/dt
-        self._d2 = (k[2:] * (k[2:] - 1))[:, None] * self.coeffs[:, 2:] / (h * h)
+        nv = p.shape[1]
+        # one (6,) @ (6, 3 nv) product per evaluation: position, velocity and acceleration
+        # coefficients side by side, the derivatives' shifted down by one and two powers
+        stacked_all = np.zeros((n, 6, 3 * nv))
+        stacked_all[:, :, :nv] = self.coeffs
+        stacked_all[:, :5, nv:2 * nv] = k[1:, None] * self.coeffs[:, 1:] / h
+        stacked_all[:, :4, 2 * nv:] = (k[2:] * (k[2:] - 1))[:, None] * self.coeffs[:, 2:] / (h * h)
+        self._all = stacked_all
+        self._nv = nv
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """qd, qd_dot, qd_ddot at time `t` (s), each (nv,). Clamped to the table's span."""
         x = (t - self.t0) / self.h
         i = min(max(int(x), 0), self.n - 1)
         s = min(max(x - i, 0.0), 1.0)
-        powers = np.array([1.0, s, s * s, s**3, s**4, s**5])
-        return powers @ self.coeffs[i], powers[:5] @ self._d1[i], powers[:4] @ self._d2[i]
+        s2 = s * s
+        out = np.array([1.0, s, s2, s2 * s, s2 * s2, s2 * s2 * s]) @ self._all[i]
+        nv = self._nv
+        return out[:nv], out[nv:2 * nv], out[2 * nv:]
 
     def sample(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Vectorised :meth:`__call__`: (N,) times -> three (N, nv) arrays."""
-        rows = [self(float(ti)) for ti in np.atleast_1d(t)]
-        return tuple(np.array([r[k] for r in rows]) for k in range(3))
+        x = (np.atleast_1d(np.asarray(t, dtype=float)) - self.t0) / self.h
+        i = np.clip(x.astype(int), 0, self.n - 1)
+        s = np.clip(x - i, 0.0, 1.0)
+        out = np.einsum("nk,nkj->nj", s[:, None] ** np.arange(6), self._all[i])
+        nv = self._nv
+        return out[:, :nv], out[:, nv:2 * nv], out[:, 2 * nv:]

@@ -64,9 +64,9 @@ class SimulationOptions:
         tolerance: Local error tolerance of the adaptive step (continuous control), on
             the embedded IMEX Euler estimate: `tolerance` rad on q and
             `tolerance / velocity_scale` rad/s on q_dot (filtered through the stage solve),
-            per step. The default keeps the paper's scenario (standard parameters) within
-            0.002 deg of a converged run; the base-parameter transient needs about 1e-4
-            with velocity_scale 0.3 for the same (``benchmarks/bench_closed_loop.py``).
+            per step. The defaults keep the paper's 20 s scenario within 0.002 deg of a
+            converged run with standard parameters, 0.011 deg with base parameters, 0.007 deg
+            under computed torque (``benchmarks/bench_closed_loop.py`` measures it).
         velocity_scale: See `tolerance`, s.
         initial_step, max_step: Step size bounds, s. max_growth: largest step growth factor.
         fixed_step: If set, integrate with this fixed step (s) and no error control
@@ -86,14 +86,14 @@ class SimulationOptions:
     q0: tuple[float, ...] | None = None
     v0: tuple[float, ...] | None = None
     max_speed: float = 1e4
-    tolerance: float = 3e-4
-    velocity_scale: float = 0.01
+    tolerance: float = 1e-4
+    velocity_scale: float = 0.003
     initial_step: float = 1e-5
     max_step: float = 0.05
     max_growth: float = 2.0
     fixed_step: float | None = None
     jacobian_every: int = 20
-    reference_spacing: float = 2e-3
+    reference_spacing: float = 0.02
     output_rate: float = 500.0
 
     def __post_init__(self) -> None:
@@ -209,7 +209,9 @@ def simulate(plant_hand: Hand, controller: Controller, plan: JointReference,
     if options.control == "sampled":
         sampled_stability(plant_hand, controller, options.rate, q0)
     started = time.perf_counter()
-    log, steps, fault = run(plant_hand, controller, plan, options, plant, q0, v0, rng, t0, progress)
+    reference = ReferenceTable(plan, t0, t0 + options.duration, options.reference_spacing) \
+        if options.control == "continuous" else plan
+    log, steps, fault = run(plant_hand, controller, reference, options, plant, q0, v0, rng, t0, progress)
     wall = time.perf_counter() - started
     meta = {"integrator": ars.NAME if options.control == "continuous" else
             f"sampled control at {options.rate:g} Hz (zero-order hold), plant RK4",
@@ -221,7 +223,7 @@ def simulate(plant_hand: Hand, controller: Controller, plan: JointReference,
     arrays = log.arrays()
     if options.control == "continuous":
         arrays = resample(arrays, options.output_rate)
-    result = SimulationResult.from_arrays(arrays, plan, plant_hand, controller, meta)
+    result = SimulationResult.from_arrays(arrays, reference, plant_hand, controller, meta)
     if fault is not None:
         message, t_fault, joint = fault
         raise SimulationError(message, time=t_fault, joint=joint, partial=result)
@@ -251,11 +253,10 @@ def _check(q: np.ndarray, v: np.ndarray, t: float, names: list[str], max_speed: 
             f"{max_speed:g} rad/s (reduce the step or the gains)", t, names[k])
 
 
-def _continuous(hand: Hand, controller: Controller, plan, options, plant, q, v, rng, t0, progress):
+def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options, plant, q, v, rng, t0, progress):
     model, data = hand.model, hand.model.createData()
     nv, t_end = hand.nv, t0 + options.duration
     g, d = ars.GAMMA, ars.DELTA
-    ref = ReferenceTable(plan, t0, t_end, options.reference_spacing)
     dist = plant.disturbance.function(nv)
     limit = hand.effort if plant.torque_limit else None
     eye, names = np.eye(nv), hand.joint_names
@@ -305,8 +306,10 @@ def _continuous(hand: Hand, controller: Controller, plan, options, plant, q, v, 
             Tq, Tv, Ts = Tq * keep, Tv * keep, Ts * keep
             jac_age = options.jacobian_every  # fresh Jacobians once the saturation ends
         Bq, Bv, Bs, Sq, Sv = m_inv @ Tq, m_inv @ Tv, m_inv @ Ts, lin.Sq, lin.Sv
-        fe1 = a1 - (Bq @ q + Bv @ v + Bs @ s)
-        se1 = s_dot1 - (Sq @ q + Sv @ v)
+        # The implicit part is the law's linearisation about this step's start (q, v, s): it acts on
+        # deviations only, so the large, balanced feedback terms never pass through the frozen M^-1,
+        # and at the step's start f_E is the whole right-hand side.
+        fe1, se1 = a1, s_dot1
         last_bad = None
         while True:  # attempt a step of size h (retried smaller on rejection)
             h = min(h, t_end - t, cell_end - t) if noisy else min(h, t_end - t)
@@ -314,33 +317,32 @@ def _continuous(hand: Hand, controller: Controller, plan, options, plant, q, v, 
             solve = np.linalg.inv(eye - hg * (Bv + hg * Bq + hg * (Bs @ (Sv + hg * Sq))))
 
             def implicit(q_star, v_star, s_star):
-                v_i = solve @ (v_star + hg * (Bq @ q_star + Bs @ (s_star + hg * (Sq @ q_star))))
-                q_i = q_star + hg * v_i
-                return q_i, v_i, s_star + hg * (Sq @ q_i + Sv @ v_i)
+                """The stage (q_i, v_i, s_i) = star + hg f_I(stage), and the implicit rates of v and s."""
+                dq0, dv0, ds0 = q_star - q + hg * v, v_star - v, s_star - s
+                dv = solve @ (dv0 + hg * (Bq @ dq0 + Bs @ (ds0 + hg * (Sq @ dq0))))
+                dq = dq0 + hg * dv
+                ds = ds0 + hg * (Sq @ dq + Sv @ dv)
+                return q + dq, v + dv, s + ds, (dv - dv0) / hg, (ds - ds0) / hg
 
             # Stage 2 (time t + g h)
-            v_star, s_star = v + hg * fe1, s + hg * se1
-            q2, v2, s2 = implicit(q, v_star, s_star)
+            q2, v2, s2, fi2, si2 = implicit(q, v + hg * fe1, s + hg * se1)
             tau2, s_dot2 = controller.output(q2 + n_q, v2 + n_v, *ref(t + hg), s2)
             if not np.isfinite(tau2).all():  # remembered for the report if the steps underflow
                 last_bad = names[int(np.flatnonzero(~np.isfinite(tau2))[0])]
             a2, _ = plant_accel(t + hg, q2, v2, tau2)
-            # f_E = f - f_I at stage 2, plus the implicit increments (v2 - v*)/hg, (s2 - s*)/hg
-            fe2 = a2 - (Bq @ q2 + Bv @ v2 + Bs @ s2)
-            se2 = s_dot2 - (Sq @ q2 + Sv @ v2)
+            fe2, se2 = a2 - fi2, s_dot2 - si2  # f_E = f - f_I at stage 2
             # Stage 3 (time t + h): the step's result
-            c = (1.0 - g) / g
-            q_star = q + h * (1.0 - g) * v2
-            v_star3 = v + h * (d * fe1 + (1.0 - d) * fe2) + c * (v2 - v_star)
-            s_star3 = s + h * (d * se1 + (1.0 - d) * se2) + c * (s2 - s_star)
-            q3, v3, s3 = implicit(q_star, v_star3, s_star3)
+            q3, v3, s3, fi3, si3 = implicit(q + h * (1.0 - g) * v2,
+                                            v + h * (d * fe1 + (1.0 - d) * fe2 + (1.0 - g) * fi2),
+                                            s + h * (d * se1 + (1.0 - d) * se2 + (1.0 - g) * si2))
             # Embedded IMEX Euler (explicit at t, implicit at t + h): an O(h^2) local error estimate.
             # The velocity part is filtered through the stage solve (Shampine's device): its stiff
-            # components, damped by the L-stable implicit part, do not shrink the step.
-            # The estimate's error enters as the velocity change it would cause within the step.
-            ds = s3 - s - h * se1 - (s3 - s_star3) / g
+            # components, damped by the L-stable implicit part, do not shrink the step; the
+            # estimate's error enters as the velocity change it would cause within the step.
+            dv_err = v3 - v - h * (fe1 + fi3)
+            ds_err = s3 - s - h * (se1 + si3)
             err = max(np.abs(q3 - q - h * v3).max() / atol_q,
-                      np.abs(solve @ (v3 - v - h * fe1 - (v3 - v_star3) / g + h * (Bs @ ds))).max() / atol_v)
+                      np.abs(solve @ (dv_err + h * (Bs @ ds_err))).max() / atol_v)
             if not err < 1e10:  # NaN included
                 err = 1e10
             factor = min(options.max_growth, max(0.2, 0.9 / math.sqrt(max(err, 1e-10))))
@@ -352,14 +354,13 @@ def _continuous(hand: Hand, controller: Controller, plan, options, plant, q, v, 
                 if last_bad is not None:
                     return log, steps, (f"non-finite torque from the controller just after t = {t:.6g} s, joint "
                                         f"'{last_bad}'", t, last_bad)
-                worst = names[int(np.argmax(np.abs(v3 - v - h * fe1 - (v3 - v_star3) / g)))]
+                worst = names[int(np.argmax(np.abs(dv_err)))]
                 return log, steps, (f"step size underflow at t = {t:.6g} s, worst at joint '{worst}' (the "
                                     "closed loop is not integrable at this tolerance)", t, worst)
             if jac_age > 0:  # a stale torque Jacobian may be the cause: refresh it for the retry
                 _, _, fresh = controller.linearize(q + n_q, v + n_v, *ref1, s, torque_jacobian=True)
                 Tq, Tv, jac_age = fresh.Tq, fresh.Tv, 0
                 Bq, Bv = m_inv @ Tq, m_inv @ Tv
-                fe1 = a1 - (Bq @ q + Bv @ v + Bs @ s)
         t, q, v, s = t + h, q3, v3, s3
         steps += 1
         jac_age += 1
