@@ -23,6 +23,28 @@ def vector(name: str, x: Any, n: int) -> np.ndarray:
     return a
 
 
+def numbers(key: str, value: Any, error) -> np.ndarray:
+    """`value` (a number or a nested sequence of numbers) as a float array; booleans and text are refused.
+
+    Args:
+        key: The option's name, for the message.
+        error: The exception class to raise, called as ``error(key, message, value)``.
+    """
+    def bad(x: Any) -> bool:
+        if isinstance(x, (list, tuple)):
+            return any(bad(y) for y in x)
+        if isinstance(x, np.ndarray):
+            return x.dtype.kind not in "iuf"
+        return isinstance(x, (bool, np.bool_, str, bytes)) or not isinstance(x, (int, float, np.integer, np.floating))
+
+    if bad(value):
+        raise error(key, f"expected a number or a list of numbers, got {value!r}", value)
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise error(key, f"expected a number or a list of numbers of one shape, got {value!r}", value) from None
+
+
 def batch(name: str, x: Any, n: int) -> np.ndarray:
     """`x` as a float (N, n) array (a single (n,) vector becomes (1, n)), finite."""
     try:

@@ -50,6 +50,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from .control import DEFAULT_GAMMA_INV, DEFAULT_KD, DEFAULT_LAMBDA
 from .errors import ConfigError
 from .simulation import Disturbance, Perturbation, PlantOptions, SimulationOptions
 
@@ -68,9 +69,9 @@ PARAMS = ("standard", "base")
 class GainsConfig:
     """Gains as configured (numbers or per-joint / per-parameter lists; checked when the law is built)."""
 
-    Lambda: Any = 10.0
-    KD: Any = 0.01
-    Gamma_inv: Any = 3e-3
+    Lambda: Any = DEFAULT_LAMBDA
+    KD: Any = DEFAULT_KD
+    Gamma_inv: Any = DEFAULT_GAMMA_INV
     Kp: Any = None
     Kv: Any = None
 

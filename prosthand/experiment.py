@@ -25,6 +25,7 @@ import numpy as np
 
 from .config import SimulateConfig
 from .control import AdaptiveController, ComputedTorqueController, Controller, Gains, PDController
+from .control.base import _positive
 from .errors import ChainError, ConfigError, URDFError
 from .model import Hand, default_urdf_path
 from .planning import PAPER, JointCubicPlan, JointPlan, PaperScenario, paper_plan
@@ -71,9 +72,10 @@ def build_plan(hand: Hand, config: SimulateConfig) -> tuple[JointPlan, str]:
 def build_controller(hand: Hand, config: SimulateConfig) -> Controller:
     """The configured law on `hand` (the adaptive law uses only its structure)."""
     g = config.gains
-    if config.controller == "pd":
-        kp = g.Kp if g.Kp is not None else np.asarray(g.KD, dtype=float) * np.asarray(g.Lambda, dtype=float)
-        return PDController(hand.nv, Kp=kp, Kd=g.Kv if g.Kv is not None else g.KD)
+    if config.controller == "pd":  # default: the adaptive law's feedback K_D r without its model
+        kd = _positive("gains.KD", g.KD, hand.nv)
+        kp = g.Kp if g.Kp is not None else kd * _positive("gains.Lambda", g.Lambda, hand.nv)
+        return PDController(hand.nv, Kp=kp, Kd=g.Kv if g.Kv is not None else kd)
     if config.controller == "computed-torque":
         return ComputedTorqueController(hand, Lambda=g.Lambda, Kp=g.Kp, Kv=g.Kv)
     if config.params == "base":

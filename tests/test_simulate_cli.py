@@ -5,13 +5,14 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from conftest import ALLEGRO
 from prosthand.cli import main
-from prosthand.config import SimulateConfig, load_config
+from prosthand.config import SimulateConfig, from_dict, load_config
 from prosthand.errors import ConfigError
 from prosthand.simulation import SimulationResult
 
@@ -67,7 +68,8 @@ def test_saved_results_reproduce_the_printed_metrics(paper_run):
     np.testing.assert_allclose(csv[:, 0], res.t, rtol=1e-9)
 
 
-def test_table_output_and_options(tmp_path, capsys):
+def test_table_output_and_options(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the default --out would land here
     code, out, _ = _simulate(["--duration", "1.5", "--controller", "pd", "--no-files"], capsys)
     assert code == 0
     assert "pd control" in out and "thumb_mcp" in out and "every joint below 1 deg after 1 s" in out
@@ -135,7 +137,53 @@ def test_unwritable_output_folder_is_a_clear_error(tmp_path, capsys):
 
 
 def test_config_round_trips_through_its_dict():
-    config = SimulateConfig().with_options(mass_scale=2.0, duration=3.0, seed=4)
+    config = SimulateConfig(params="base").with_options(mass_scale={"little": 2.0}, duration=3.0, seed=4)
     data = config.to_dict()
-    assert data["plant"]["mass_scale"] == 2.0 and data["simulation"]["duration"] == 3.0
-    assert data["simulation"]["seed"] == 4
+    assert data["plant"]["mass_scale"] == {"little": 2.0} and data["simulation"]["duration"] == 3.0
+    assert from_dict(data) == config
+
+
+@pytest.mark.parametrize("text,key", [
+    ('[gains]\nLambda = "abc"', "gains.Lambda"),
+    ('[gains]\nLambda = true', "gains.Lambda"),
+    ('[gains]\nKD = {a = 1}', "gains.KD"),
+    ('[gains]\nKD = [0.01, 0.02]', "gains.KD"),
+    ('[simulation]\nduration = true', "simulation.duration"),
+    ('[simulation]\nduration = -1.0', "simulation.duration"),
+    ('[simulation]\nseed = -1', "simulation.seed"),
+    ('[simulation]\nq0 = "abc"', "simulation.q0"),
+    ('[simulation]\nq0 = [0.0, 1.0]', "simulation.q0"),
+    ('[simulation]\njacobian_every = true', "simulation.jacobian_every"),
+    ('[simulation]\nmax_growth = 0.5', "simulation.max_growth"),
+    ('[simulation]\ncontrol = "sampled"\nrate = 30.0\nduration = 0.05', "simulation.duration"),
+    ('[plant.disturbance]\nbias = "x"', "plant.disturbance.bias"),
+    ('[plant.disturbance]\nbias = [0.1, 0.2]', "plant.disturbance.bias"),
+    ('[plant.disturbance]\nphase = "x"', "plant.disturbance.phase"),
+    ('[plant]\nmass_scale = 0.0', "plant.mass_scale"),
+    ('[plant]\nmass_scale = {pinky = 2.0}', "plant.mass_scale"),
+    ('controller = "pd"\n[gains]\nKD = [0.01, 0.02]', "gains.KD"),
+])
+def test_bad_configuration_values_are_one_line_errors(tmp_path, capsys, text, key):
+    path = tmp_path / "bad.toml"
+    path.write_text(text + "\n")
+    code, _, err = _simulate(["--config", str(path), "--no-files", "--duration", "0.2"]
+                             if "duration" not in text else ["--config", str(path), "--no-files"], capsys)
+    assert code == 2 and err.count("\n") == 1 and key in err and "Traceback" not in err, err
+
+
+def test_a_new_run_replaces_the_previous_runs_files(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert _simulate(["--duration", "1.2", "--out", str(out)], capsys)[0] == 0
+    assert (out / "estimates.csv").exists()
+    assert _simulate(["--duration", "1.2", "--controller", "pd", "--out", str(out)], capsys)[0] == 0
+    assert not (out / "estimates.csv").exists() and not (out / "estimates.png").exists()
+    info = json.loads((out / "summary.json").read_text())
+    assert info["controller"] == "pd" and sorted(Path(p).name for p in info["outputs"]) == sorted(
+        p.name for p in out.iterdir())
+
+
+def test_a_run_shorter_than_one_second_gives_null_not_nan(capsys):
+    code, out, _ = _simulate(["--duration", "0.5", "--json", "--no-files"], capsys)
+    info = json.loads(out, parse_constant=lambda c: pytest.fail(f"non-standard JSON constant {c}"))
+    assert code == 0 and info["all_below_1deg_after_1s"] is None
+    assert all(j["max_abs_err_after_1s_deg"] is None for j in info["joints"])

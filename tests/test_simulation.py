@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from prosthand.config import GainsConfig, SimulateConfig
-from prosthand.control import AdaptiveController, Controller, Gains, PDController
+from prosthand.control import AdaptiveController, ComputedTorqueController, Controller, Gains, PDController
 from prosthand.dynamics import ClosedFormHand
 from prosthand.errors import ConfigError, OutputError, SimulationError
 from prosthand.experiment import run
@@ -75,11 +75,11 @@ def test_integrator_converges_at_second_order(hand, plan):
 
 
 def test_default_tolerance_meets_the_accuracy_target(hand, plan):
-    """The default adaptive step stays within 0.01 deg of a run 100 times tighter (first 3 s of the plan)."""
+    """The default adaptive step stays within 0.01 deg of a run 100 times tighter (the first 1.5 s: the transient)."""
     law = AdaptiveController(hand, Gains.create(hand.nv, hand.n_parameters))
     options = SimulateConfig().simulation
-    fast = simulate(hand, law, plan, replace(options, duration=3.0))
-    tight = simulate(hand, law, plan, replace(options, duration=3.0, tolerance=options.tolerance / 100))
+    fast = simulate(hand, law, plan, replace(options, duration=1.5))
+    tight = simulate(hand, law, plan, replace(options, duration=1.5, tolerance=options.tolerance / 100))
     assert np.degrees(np.abs(fast.q - tight.q)).max() < 0.01
 
 
@@ -169,14 +169,33 @@ def test_perturbation_scales_masses_and_inertias(hand):
         perturbed_hand(hand, Perturbation(mass_scale={"pinky": 2.0}))
 
 
-def test_disturbance_enters_the_plant(hand, plan):
-    law = PDController(hand.nv)
-    quiet = simulate(hand, law, plan, SimulationOptions(duration=0.3))
+class _Zero(Controller):
+    """No torque at all: the plant moves under gravity and the disturbance only."""
+
+    name = "zero"
+
+    def __init__(self, nv: int) -> None:
+        self.nv, self.state_names = nv, []
+
+    def output(self, q, v, qd, qd_dot, qd_ddot, state):
+        return np.zeros(self.nv), state
+
+    def feedback_gains(self):
+        return np.zeros((self.nv, self.nv)), np.zeros((self.nv, self.nv))
+
+
+def test_a_disturbance_equal_to_gravity_holds_the_hand_still(hand, plan):
+    """tau_dis = g(q0) with no control torque is a static equilibrium; without it the hand falls."""
     from prosthand.simulation import Disturbance
 
-    pushed = simulate(hand, law, plan, SimulationOptions(duration=0.3),
-                      PlantOptions(disturbance=Disturbance(bias=0.01)))
-    assert np.abs(pushed.q - quiet.q).max() > 1e-3
+    q0 = np.radians(np.full(hand.nv, 20.0))
+    q0[list(hand.digits["thumb"])[1]] *= -1  # inside the thumb IP's [-80, 0] deg
+    options = SimulationOptions(duration=0.3, q0=tuple(q0))
+    held = simulate(hand, _Zero(hand.nv), plan, options,
+                    PlantOptions(disturbance=Disturbance(bias=tuple(hand.gravity(q0)))))
+    assert np.abs(held.q - q0).max() < 1e-9
+    fallen = simulate(hand, _Zero(hand.nv), plan, options)
+    assert np.abs(fallen.q - q0).max() > 0.1
 
 
 def test_torque_limit_saturates_at_the_urdf_effort(hand, plan):
@@ -222,16 +241,38 @@ def test_blow_up_is_reported(hand, plan):
 
 def test_sampled_control_warns_when_the_rate_is_too_low(hand, plan):
     law = PDController(hand.nv)
-    with pytest.warns(SampledControlWarning, match="unstable sampled at 500 Hz"):
-        sampled_stability(hand, law, 500.0, np.zeros(hand.nv))
-    radius = sampled_stability(hand, law, 20000.0, np.zeros(hand.nv), warn=False)
-    assert radius < 1.0
+    z = np.zeros(hand.nv)
+    start = tuple(x[0] for x in plan.sample(0.0))
+    with pytest.warns(SampledControlWarning, match="unstable sampled at 500 Hz at the start"):
+        sampled_stability(hand, law, 500.0, z, z, start, np.zeros(0))
+    assert sampled_stability(hand, law, 20000.0, z, z, start, np.zeros(0), warn=False) < 1.0
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         res = simulate(hand, law, plan, SimulationOptions(duration=0.5, control="sampled", rate=20000.0))
     cont = simulate(hand, law, plan, SimulationOptions(duration=0.5))
     # zero-order hold at 20 kHz stays close to continuous control
     assert np.degrees(np.abs(res.q[-1] - cont.q[-1])).max() < 0.05
+
+
+@pytest.mark.parametrize("make", ["computed-torque", "adaptive"])
+def test_sampled_stability_sees_the_laws_own_feedback(hand, plan, make):
+    """Computed torque's feedback is M(q) (Kp, Kv); the adaptive law's grows with its estimate (Lambda M_hat):
+    a rate that is stable for K_D alone becomes unstable once the estimate has grown, and the run warns."""
+    if make == "computed-torque":
+        law = ComputedTorqueController(hand)
+        z = np.zeros(hand.nv)
+        start = tuple(x[0] for x in plan.sample(0.0))
+        with pytest.warns(SampledControlWarning, match="unstable sampled at 5 Hz"):
+            sampled_stability(hand, law, 5.0, z, z, start, np.zeros(0))
+        return
+    law = AdaptiveController(hand, Gains.create(hand.nv, hand.n_parameters))
+    grown = simulate(hand, law, plan, SimulationOptions(duration=1.0))
+    k = -1
+    ref = tuple(x[0] for x in plan.sample(grown.t[k]))
+    at_start = sampled_stability(hand, law, 7000.0, grown.q[0], grown.v[0], tuple(x[0] for x in plan.sample(0.0)),
+                                 law.initial_state(), warn=False)
+    later = sampled_stability(hand, law, 7000.0, grown.q[k], grown.v[k], ref, grown.state[k], warn=False)
+    assert at_start < 1.0 <= later
 
 
 def test_joint_space_plan_on_the_allegro_hand(allegro):
@@ -256,9 +297,6 @@ def test_result_round_trips_through_npz_and_csv(hand, plan, tmp_path):
 def test_atomic_write_leaves_nothing_on_interrupt(tmp_path, monkeypatch):
     target = tmp_path / "out.bin"
     target.write_bytes(b"old")
-
-    class Boom(bytes):
-        pass
 
     import builtins
 

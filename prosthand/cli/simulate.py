@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from ..config import CONTROLLERS, PARAMS, load_config
-from ..errors import SimulationError
+from ..errors import OutputError, SimulationError
 from ..experiment import identifiable_estimates, run
 from ..model import load_hand
 from .._files import ensure_folder, write_atomic
@@ -84,7 +84,7 @@ def summary(result: SimulationResult, scenario: str, controller: str, params: st
             "joints": [{"name": m.name, "digit": m.digit, "max_abs_err_after_1s_deg": m.max_abs_err_after_1s_deg,
                         "settle_time_s": m.settle_time_s, "rms_err_deg": m.rms_err_deg,
                         "peak_torque_Nm": m.peak_torque_Nm} for m in metrics],
-            "all_below_1deg_after_1s": all(m.max_abs_err_after_1s_deg < ERROR_BOUND_DEG for m in metrics),
+            "all_below_1deg_after_1s": result.all_below(bound_deg=ERROR_BOUND_DEG),
             "integrator": result.metadata.get("integrator"), "rejected_steps": result.metadata.get("rejected_steps")}
 
 
@@ -101,9 +101,11 @@ def print_table(info: dict, estimates) -> None:
     print(f"\n{'joint':<14}{'digit':<8}{'max|e| after 1 s':>18}{'|e| < 1 deg from':>18}{'RMS e':>10}{'peak |tau|':>13}")
     for j in info["joints"]:
         settle = "never" if j["settle_time_s"] is None else f"{j['settle_time_s']:.3f} s"
-        print(f"{j['name']:<14}{j['digit']:<8}{j['max_abs_err_after_1s_deg']:>14.4f} deg{settle:>18}"
-              f"{j['rms_err_deg']:>6.3f} deg{j['peak_torque_Nm']:>9.4f} N m")
-    verdict = "yes" if info["all_below_1deg_after_1s"] else "NO"
+        late = j["max_abs_err_after_1s_deg"]
+        late_text = f"{late:>14.4f} deg" if late is not None else f"{'(run < 1 s)':>18}"
+        print(f"{j['name']:<14}{j['digit']:<8}{late_text}{settle:>18}"
+              f"{j['rms_err_deg']:>7.3f} deg{j['peak_torque_Nm']:>9.4f} N m")
+    verdict = {True: "yes", False: "NO", None: "- (the run is shorter than 1 s)"}[info["all_below_1deg_after_1s"]]
     print(f"\nevery joint below 1 deg after 1 s: {verdict}")
     if info.get("plan_limit_violations"):
         print("the plan leaves the joint limits (reported, not clamped; the plant has no joint stops):")
@@ -111,7 +113,7 @@ def print_table(info: dict, estimates) -> None:
             print(f"  {v['text']}")
     if estimates is not None:
         names, history, true = estimates
-        print(f"\nidentifiable parameters (closed-form base set), final estimate against true:")
+        print("\nidentifiable parameters (closed-form base set), final estimate against true:")
         print(f"{'parameter':<18}{'true':>13}{'estimate':>13}{'ratio':>9}")
         for name, t, e in zip(names, true, history[-1]):
             if abs(t) <= 1e-15 and abs(e) <= 1e-15:
@@ -120,20 +122,42 @@ def print_table(info: dict, estimates) -> None:
             print(f"{name:<18}{t:>13.4e}{e:>13.4e}{ratio}")
 
 
+OUTPUT_PATTERNS = ("results.npz", "results.csv", "results_partial.npz", "results_partial.csv", "estimates.csv",
+                   "estimates.png", "torques.png", "errors_*.png", "angles_*.png", "scene.html", "summary.json")
+
+
 def write_outputs(result: SimulationResult, info: dict, estimates, hand, folder: Path, *, scene: bool = True) -> list[Path]:
-    """Every output file of a run into `folder` (each written atomically)."""
+    """Every output file of a run into `folder`, each written atomically.
+
+    A previous run's files (the names this command writes) are removed first, and
+    ``summary.json`` is written last: a folder with a ``summary.json`` holds one
+    complete run; one without it, an interrupted one.
+    """
     from ..plots import plot_all
 
+    clear_outputs(folder)
     written = [result.save(folder / "results.npz"), result.to_csv(folder / "results.csv")]
     if result.state.size:
         written.append(result.estimates_to_csv(folder / "estimates.csv"))
-    written.append(write_atomic(folder / "summary.json", (json.dumps(info, indent=2) + "\n").encode()))
     written += plot_all(result, folder, estimates)
     if scene and result.t.size > 1:
         from ..visualization import export_scene
 
         written.append(export_scene(hand, folder / "scene.html", trajectory=(result.t, result.q)))
+    summary_path = folder / "summary.json"
+    info["outputs"] = [str(p) for p in [*written, summary_path]]
+    written.append(write_atomic(summary_path, (json.dumps(info, indent=2) + "\n").encode()))
     return written
+
+
+def clear_outputs(folder: Path) -> None:
+    """Remove the files a previous run of this command left in `folder` (only the names it writes)."""
+    for pattern in OUTPUT_PATTERNS:
+        for path in folder.glob(pattern):
+            try:
+                path.unlink()
+            except OSError as exc:
+                raise OutputError(f"cannot replace {path}: {exc.strerror or exc}") from None
 
 
 def run_command(args: argparse.Namespace) -> int:
@@ -148,6 +172,7 @@ def run_command(args: argparse.Namespace) -> int:
     except SimulationError as exc:
         progress.close()
         if exc.partial is not None and folder is not None and exc.partial.t.size:
+            clear_outputs(folder)
             exc.partial.save(folder / "results_partial.npz")
             exc.partial.to_csv(folder / "results_partial.csv")
             raise SimulationError(f"{exc}; the results so far are in {folder}/results_partial.npz and .csv",
@@ -164,10 +189,10 @@ def run_command(args: argparse.Namespace) -> int:
         print_table(info, estimates)
         sys.stdout.flush()
     if folder is not None:
-        info["outputs"] = [str(p) for p in write_outputs(result, info, estimates, hand, folder)]
+        write_outputs(result, info, estimates, hand, folder)
     if args.json:
         print(json.dumps(info, indent=2))
     elif folder is not None:
-        print(f"\nwrote {len(info['outputs'])} files into {folder}/: results.npz, results.csv, estimates.csv, "
-              "summary.json, errors_*.png, angles_*.png, torques.png, estimates.png, scene.html")
+        names = ", ".join(Path(p).name for p in info["outputs"])
+        print(f"\nwrote {len(info['outputs'])} files into {folder}/: {names}")
     return 0

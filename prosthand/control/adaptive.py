@@ -20,7 +20,7 @@ import numpy as np
 
 from .._arrays import vector
 from ..errors import ConfigError
-from .base import Controller, Gains, LinearPart, digit_groups, torque_jacobians, tracking_errors
+from .base import Controller, Gains, LinearPart, digit_groups, torque_jacobians
 
 __all__ = ["AdaptiveController", "RegressorDynamics"]
 
@@ -64,23 +64,29 @@ class AdaptiveController(Controller):
             raise ConfigError("gains.Gamma_inv", f"has shape {gains.Gamma_inv.shape} for {n} parameters")
         self.state_names = dynamics.parameter_names()
         self._Lambda, self._KD = gains.Lambda, gains.KD
-        gamma = gains.Gamma_inv
-        # dpi/dt = Gamma^-1 Y^T r; a diagonal gain scales rows, a matrix multiplies
-        self._gain_times = (lambda x: gamma[:, None] * x) if gamma.ndim == 1 else (lambda x: gamma @ x)
-        self._gain_vec = (lambda x: gamma * x) if gamma.ndim == 1 else (lambda x: gamma @ x)
+        self._Gamma_inv = gains.Gamma_inv
         self._regressor = dynamics.slotine_li_unchecked
         self._groups = digit_groups(dynamics.digits, self.nv)
 
     def initial_state(self) -> np.ndarray:
         return self.pi0.copy()
 
-    def output(self, q, v, qd, qd_dot, qd_ddot, state):
-        # tracking_errors() inlined: this is the closed loop's hot path
+    def _regressor_and_r(self, q, v, qd, qd_dot, qd_ddot):
+        """Y(q, q_dot, qr_dot, qr_ddot) and r (tracking_errors() inlined: this is the closed loop's hot path)."""
         lam = self._Lambda
         qr_dot = qd_dot + lam * (qd - q)
-        r = qr_dot - v
-        y = self._regressor(q, v, qr_dot, qd_ddot + lam * (qd_dot - v))
-        return y @ state + self._KD * r, self._gain_vec(r @ y)
+        return self._regressor(q, v, qr_dot, qd_ddot + lam * (qd_dot - v)), qr_dot - v
+
+    def output(self, q, v, qd, qd_dot, qd_ddot, state):
+        y, r = self._regressor_and_r(q, v, qd, qd_dot, qd_ddot)
+        return y @ state + self._KD * r, self._gain(r @ y)
+
+    def _gain(self, x: np.ndarray) -> np.ndarray:
+        """Gamma^-1 x for a vector or a matrix x (rows = parameters): a diagonal gain scales rows."""
+        gamma = self._Gamma_inv
+        if gamma.ndim == 2:
+            return gamma @ x
+        return gamma * x if x.ndim == 1 else gamma[:, None] * x
 
     def linearize(self, q, v, qd, qd_dot, qd_ddot, state, *, torque_jacobian=True):
         """Also the law's linear part, for the integrator's implicit stages.
@@ -93,16 +99,15 @@ class AdaptiveController(Controller):
         s_dot ~ -Gamma^-1 Y^T (q_dot + Lambda q): the adaptation loop, whose rate
         Gamma^-1 |Y|^2 / K_D reaches thousands of 1/s while the errors are large.
         """
-        _, _, r, qr_dot, qr_ddot = tracking_errors(q, v, qd, qd_dot, qd_ddot, self._Lambda)
-        y = self._regressor(q, v, qr_dot, qr_ddot)
+        y, r = self._regressor_and_r(q, v, qd, qd_dot, qd_ddot)
         tau = y @ state + self._KD * r
 
         def torque(q_, v_):
-            _, _, r_, qr_dot_, qr_ddot_ = tracking_errors(q_, v_, qd, qd_dot, qd_ddot, self._Lambda)
-            return self._regressor(q_, v_, qr_dot_, qr_ddot_) @ state + self._KD * r_
+            y_, r_ = self._regressor_and_r(q_, v_, qd, qd_dot, qd_ddot)
+            return y_ @ state + self._KD * r_
 
         Tq, Tv = torque_jacobians(torque, q, v, tau, self._groups) if torque_jacobian else (None, None)
-        gy_t = self._gain_times(y.T)
+        gy_t = self._gain(y.T)
         return tau, gy_t @ r, LinearPart(Tq=Tq, Tv=Tv, Ts=y, Sq=-gy_t * self._Lambda, Sv=-gy_t)
 
     def feedback_gains(self):

@@ -24,15 +24,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._arrays import vector
+from .._arrays import numbers, vector
 from ..errors import ConfigError
 
-__all__ = ["Controller", "Gains", "LinearPart", "tracking_errors", "digit_groups", "torque_jacobians"]
+__all__ = ["DEFAULT_LAMBDA", "DEFAULT_KD", "DEFAULT_GAMMA_INV", "Controller", "Gains", "LinearPart", "tracking_errors", "digit_groups", "torque_jacobians"]
+
+
+# The default gains, the one place they are written (REFERENCE.md): Lambda (1/s) and K_D (N m s/rad) as
+# the paper's reproduction; Gamma^-1 the faster adaptation that keeps every joint below 1 degree after
+# 1 s with the plant's masses from x0.5 to x2 (REFERENCE's 1e-3 leaves 1.06 degrees at x2).
+DEFAULT_LAMBDA = 10.0
+DEFAULT_KD = 0.01
+DEFAULT_GAMMA_INV = 3e-3
 
 
 def _positive(key: str, value, n: int) -> np.ndarray:
-    """A scalar or (n,) sequence of positive numbers as an (n,) array."""
-    a = np.asarray(value, dtype=float)
+    """A scalar or (n,) sequence of positive numbers as an (n,) array (booleans and text refused)."""
+    a = numbers(key, value, ConfigError)
     if a.ndim == 0:
         a = np.full(n, float(a))
     if a.shape != (n,):
@@ -44,7 +52,7 @@ def _positive(key: str, value, n: int) -> np.ndarray:
 
 def _gamma(value, n: int) -> np.ndarray:
     """Gamma^-1 as an (n,) positive diagonal or an (n, n) symmetric positive semi-definite matrix."""
-    a = np.asarray(value, dtype=float)
+    a = numbers("gains.Gamma_inv", value, ConfigError)
     if a.ndim < 2:
         return _positive("gains.Gamma_inv", value, n)
     if a.shape != (n, n) or not np.all(np.isfinite(a)):
@@ -75,7 +83,8 @@ class Gains:
     Gamma_inv: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @classmethod
-    def create(cls, nv: int, n_parameters: int, *, Lambda=10.0, KD=0.01, Gamma_inv=3e-3) -> "Gains":
+    def create(cls, nv: int, n_parameters: int, *, Lambda=DEFAULT_LAMBDA, KD=DEFAULT_KD,
+               Gamma_inv=DEFAULT_GAMMA_INV) -> "Gains":
         """Gains from scalars or per-joint / per-parameter sequences (checked positive)."""
         gamma = _gamma(Gamma_inv, n_parameters) if n_parameters else np.zeros(0)
         return cls(_positive("gains.Lambda", Lambda, nv), _positive("gains.KD", KD, nv), gamma)
@@ -175,15 +184,25 @@ class Controller(ABC):
     def linearize(self, q: np.ndarray, v: np.ndarray, qd: np.ndarray, qd_dot: np.ndarray,
                   qd_ddot: np.ndarray, state: np.ndarray, *,
                   torque_jacobian: bool = True) -> tuple[np.ndarray, np.ndarray, LinearPart]:
-        """:meth:`output` and the law's :class:`LinearPart` at this state (default: the feedback gains).
+        """:meth:`output` and the law's :class:`LinearPart` at this state.
 
-        With ``torque_jacobian=False`` the part's Tq and Tv may be ``None`` (the caller
-        keeps its previous ones: they are the costly part)."""
+        Default: d tau/d(q, v) by digit-parallel finite differences of :meth:`output` when
+        the law declares its digit groups (``self._groups``, see :func:`digit_groups`),
+        else the feedback gains; no internal-state coupling. With
+        ``torque_jacobian=False`` Tq and Tv are ``None`` (the caller keeps its previous
+        ones: they are the costly part)."""
         tau, s_dot = self.output(q, v, qd, qd_dot, qd_ddot, state)
-        Kq, Kv = self.feedback_gains()
+        Tq = Tv = None
+        if torque_jacobian:
+            groups = getattr(self, "_groups", None)
+            if groups is not None:
+                Tq, Tv = torque_jacobians(lambda q_, v_: self.output(q_, v_, qd, qd_dot, qd_ddot, state)[0],
+                                          q, v, tau, groups)
+            else:
+                Kq, Kv = self.feedback_gains()
+                Tq, Tv = -Kq, -Kv
         ns = state.size
-        return tau, s_dot, LinearPart(-Kq, -Kv, np.zeros((self.nv, ns)), np.zeros((ns, self.nv)),
-                                      np.zeros((ns, self.nv)))
+        return tau, s_dot, LinearPart(Tq, Tv, np.zeros((self.nv, ns)), np.zeros((ns, self.nv)), np.zeros((ns, self.nv)))
 
     def __call__(self, q, v, qd, qd_dot, qd_ddot, state=None) -> np.ndarray:
         """Checked single evaluation: the torque (nv,) N m."""

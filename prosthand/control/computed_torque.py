@@ -14,7 +14,7 @@ from typing import Protocol
 
 import numpy as np
 
-from .base import Controller, _positive
+from .base import DEFAULT_LAMBDA, Controller, _positive, digit_groups
 
 __all__ = ["ComputedTorqueController"]
 
@@ -23,6 +23,8 @@ class InverseDynamics(Protocol):
     nv: int
 
     def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray: ...
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray: ...
 
 
 class ComputedTorqueController(Controller):
@@ -36,18 +38,21 @@ class ComputedTorqueController(Controller):
 
     name = "computed-torque"
 
-    def __init__(self, dynamics: InverseDynamics, *, Lambda=10.0, Kp=None, Kv=None) -> None:
+    def __init__(self, dynamics: InverseDynamics, *, Lambda=DEFAULT_LAMBDA, Kp=None, Kv=None) -> None:
         self.dynamics = dynamics
         self.nv = dynamics.nv
         lam = _positive("gains.Lambda", Lambda, self.nv)
         self.Kp = lam**2 if Kp is None else _positive("gains.Kp", Kp, self.nv)
         self.Kv = 2.0 * lam if Kv is None else _positive("gains.Kv", Kv, self.nv)
         self.state_names = []
+        digits = getattr(dynamics, "digits", None)  # the law is decoupled by digit: cheap Jacobians
+        self._groups = digit_groups(digits, self.nv) if digits else None
 
     def output(self, q, v, qd, qd_dot, qd_ddot, state):
         a = qd_ddot + self.Kv * (qd_dot - v) + self.Kp * (qd - q)
         return self.dynamics.inverse_dynamics(q, v, a), state
 
     def feedback_gains(self):
-        # The closed loop is linear with poles at -Lambda (not stiff): nothing to treat implicitly.
-        return np.zeros((self.nv, self.nv)), np.zeros((self.nv, self.nv))
+        """The feedback depends on M(q): M(q) (Kp, Kv) at q = 0 (``linearize`` uses the exact Jacobian)."""
+        m = self.dynamics.mass_matrix(np.zeros(self.nv))
+        return m * self.Kp[None, :], m * self.Kv[None, :]

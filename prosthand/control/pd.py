@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Controller, _positive
+from .base import DEFAULT_KD, DEFAULT_LAMBDA, Controller, _positive
 
 __all__ = ["PDController"]
 
@@ -27,7 +27,7 @@ class PDController(Controller):
 
     name = "pd"
 
-    def __init__(self, nv: int, *, Kp=0.1, Kd=0.01) -> None:
+    def __init__(self, nv: int, *, Kp=DEFAULT_KD * DEFAULT_LAMBDA, Kd=DEFAULT_KD) -> None:
         self.nv = nv
         self.Kp = _positive("gains.Kp", Kp, nv)
         self.Kd = _positive("gains.Kd", Kd, nv)

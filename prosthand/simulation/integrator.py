@@ -11,13 +11,14 @@ is slow (Lambda = 10 1/s, a 20 s plan); explicit RK4 diverges for dt >= 5e-4 s.
 How: each controller returns its torque and state derivative with their linear
 part (``Controller.linearize``): tau ~ Tq q + Tv v + Ts s, s_dot ~ Sq q + Sv v
 (for the adaptive law, Tq and Tv by digit-parallel finite differences, Ts = Y,
-Sq, Sv = -Gamma^-1 Y^T (Lambda, 1)). With M_n = M(q_n)^-1 frozen over a step, split
+Sq, Sv = -Gamma^-1 Y^T (Lambda, 1)). With M_n = M(q_n)^-1 frozen over a step and
+d = x - x_n the deviation from the step's start, split
 
-    f_I(q, v, s) = [ v ;  M_n^-1 (Tq q + Tv v + Ts s) ;  Sq q + Sv v ]   (implicit, linear)
-    f_E(x)       = f(x) - f_I(x)                                      (explicit: what remains)
+    f_I(x) = [ v ;  M_n^-1 (Tq dq + Tv dv + Ts ds) ;  Sq dq + Sv dv ]   (implicit, affine)
+    f_E(x) = f(x) - f_I(x)                                             (explicit: what remains)
 
 so f_E + f_I = f exactly (the split is consistent whatever the frozen matrices
-are; only stability depends on them), and integrate with Ascher, Ruuth and
+are; only stability depends on them), f_E(x_n) is the whole right-hand side, and integrate with Ascher, Ruuth and
 Spiteri's ARS(2,2,2) (Appl. Numer. Math. 25, 1997): second order, its implicit
 part L-stable, its last stage the step's result. Each step costs two evaluations
 of the law and of the forward dynamics, one computeMinverse and one small

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from .._arrays import numbers
 from ..errors import ConfigError
 from ..model import Hand
 
@@ -27,16 +28,18 @@ def _scale_per_body(hand: Hand, key: str, scale: Scale) -> np.ndarray:
     """(nv,) factor per body from a number, or a mapping of digit or body names to numbers."""
     out = np.ones(hand.nv)
     if isinstance(scale, Mapping):
-        for name, value in scale.items():
+        unknown = [n for n in scale if n not in hand.digits and n not in hand.body_names]
+        if unknown:
+            raise ConfigError(key, f"'{unknown[0]}' is neither a digit ({', '.join(hand.digits)}) nor a body "
+                              f"({', '.join(hand.body_names)})", unknown[0])
+        for name, value in scale.items():  # digits first, then bodies: the more specific name wins
             if name in hand.digits:
-                out[list(hand.digits[name])] = value
-            elif name in hand.body_names:
-                out[hand.body_names.index(name)] = value
-            else:
-                raise ConfigError(key, f"'{name}' is neither a digit ({', '.join(hand.digits)}) nor a body "
-                                  f"({', '.join(hand.body_names)})", name)
+                out[list(hand.digits[name])] = numbers(f"{key}.{name}", value, ConfigError)
+        for name, value in scale.items():
+            if name in hand.body_names:
+                out[hand.body_names.index(name)] = numbers(f"{key}.{name}", value, ConfigError)
     else:
-        out[:] = scale
+        out[:] = numbers(key, scale, ConfigError)
     if not np.all(np.isfinite(out)) or np.any(out <= 0):
         raise ConfigError(key, f"scales must be positive finite numbers, got {scale!r}", scale)
     return out
@@ -47,7 +50,8 @@ class Perturbation:
     """Scales applied to the true model's bodies.
 
     Attributes:
-        mass_scale: A number, or digit/body name -> number: factor on each body's mass.
+        mass_scale: A number, or digit/body name -> number: factor on each body's mass
+            (a body's own entry wins over its digit's).
         inertia_scale: Same for the rotational inertia about the centre of mass;
             ``None`` means "as the mass" (a density change of the same shape).
     """
@@ -87,12 +91,22 @@ class Disturbance:
     frequency: float = 0.0
     phase: float = 0.0
 
+    def __post_init__(self) -> None:
+        for key in ("bias", "amplitude", "frequency", "phase"):
+            a = numbers(f"plant.disturbance.{key}", getattr(self, key), ConfigError)
+            if a.ndim > (1 if key in ("bias", "amplitude") else 0) or not np.all(np.isfinite(a)):
+                raise ConfigError(f"plant.disturbance.{key}", "expected a finite number"
+                                  + (" or one per joint" if key in ("bias", "amplitude") else ""), getattr(self, key))
+
     def function(self, nv: int) -> Callable[[np.ndarray], np.ndarray] | None:
         """Vectorised tau_dis: (N,) times -> (N, nv) torques, or ``None`` when identically zero."""
-        bias = np.broadcast_to(np.asarray(self.bias, dtype=float), (nv,)).copy()
-        amp = np.broadcast_to(np.asarray(self.amplitude, dtype=float), (nv,)).copy()
-        if not (np.all(np.isfinite(bias)) and np.all(np.isfinite(amp)) and np.isfinite(self.frequency)):
-            raise ConfigError("plant.disturbance", "expected finite numbers", self)
+        vectors = []
+        for key in ("bias", "amplitude"):
+            a = np.asarray(getattr(self, key), dtype=float)
+            if a.ndim == 1 and a.shape != (nv,):
+                raise ConfigError(f"plant.disturbance.{key}", f"has {a.size} values for {nv} joints", getattr(self, key))
+            vectors.append(np.broadcast_to(a, (nv,)).copy())
+        bias, amp = vectors
         if not np.any(bias) and not np.any(amp):
             return None
         w, phase = 2 * np.pi * self.frequency, self.phase

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import io
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,7 +30,7 @@ class JointMetrics:
 
     Attributes:
         name, digit: Joint and digit names.
-        max_abs_err_after_1s_deg: max |e| over t >= t0 + 1 s, deg.
+        max_abs_err_after_1s_deg: max |e| over t >= t0 + 1 s, deg (``None`` for a shorter run).
         settle_time_s: Time after t0 from which |e| stays below 1 deg (``None`` if it never does).
         rms_err_deg: RMS of e over the whole run, deg.
         peak_torque_Nm: max |tau|, N m.
@@ -39,7 +38,7 @@ class JointMetrics:
 
     name: str
     digit: str
-    max_abs_err_after_1s_deg: float
+    max_abs_err_after_1s_deg: float | None
     settle_time_s: float | None
     rms_err_deg: float
     peak_torque_Nm: float
@@ -54,6 +53,8 @@ class SimulationResult:
         q, v: (N, nv) joint angles (rad) and speeds (rad/s) of the plant.
         qd, qd_dot: (N, nv) the reference, rad and rad/s.
         tau: (N, nv) commanded torque (after saturation, before the disturbance), N m.
+        tau_peak: (nv,) largest |tau| over every integration step (not only the output grid,
+            which a transient of a few ms falls between), N m; empty for old files.
         state: (N, ns) the controller's internal state (the parameter estimate).
         joint_names: nv names; digits: digit -> joint indices; state_names: ns names.
         true_state: (ns,) the true value of the estimated parameters, or empty.
@@ -72,17 +73,19 @@ class SimulationResult:
     state_names: list[str]
     true_state: np.ndarray = field(default_factory=lambda: np.zeros(0))
     metadata: dict[str, Any] = field(default_factory=dict)
+    tau_peak: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @classmethod
-    def from_arrays(cls, arrays: dict[str, np.ndarray], plan, hand, controller, metadata: dict) -> "SimulationResult":
+    def from_arrays(cls, arrays: dict[str, np.ndarray], plan, hand, controller, metadata: dict, *,
+                    true_state=None, tau_peak=None) -> "SimulationResult":
         """Build from the simulator's histories (keys t, q, v, tau, state) and the plan."""
         t = arrays["t"]
         qd, qd_dot, _ = plan.sample(t) if t.size else (np.zeros((0, hand.nv)),) * 3
-        true = metadata.pop("true_state", None)
         return cls(t=t, q=arrays["q"], v=arrays["v"], qd=np.asarray(qd), qd_dot=np.asarray(qd_dot),
                    tau=arrays["tau"], state=arrays["state"], joint_names=list(hand.joint_names),
                    digits=dict(hand.digits), state_names=list(controller.state_names),
-                   true_state=np.zeros(0) if true is None else np.asarray(true, dtype=float), metadata=metadata)
+                   true_state=np.zeros(0) if true_state is None else np.asarray(true_state, dtype=float),
+                   metadata=metadata, tau_peak=np.zeros(0) if tau_peak is None else np.asarray(tau_peak))
 
     # metrics --------------------------------------------------------------------------------------
     @property
@@ -94,7 +97,12 @@ class SimulationResult:
         return next(d for d, idx in self.digits.items() if index in idx)
 
     def metrics(self, *, after: float = 1.0, bound_deg: float = ERROR_BOUND_DEG) -> list[JointMetrics]:
-        """Per-joint :class:`JointMetrics` (`after`: s after t0; `bound_deg`: the settle bound), in digit order."""
+        """Per-joint :class:`JointMetrics`, in digit order, on the output grid (peak torque over every step).
+
+        Args:
+            after: The "after 1 s" of ``max_abs_err_after_1s_deg``, s after t0.
+            bound_deg: The settle bound, deg.
+        """
         err = np.degrees(np.abs(self.error))
         t_rel = self.t - self.t[0]
         late = t_rel >= after - 1e-12
@@ -109,14 +117,15 @@ class SimulationResult:
                 settle = None
             out.append(JointMetrics(
                 name=self.joint_names[i], digit=self.digit_of(i),
-                max_abs_err_after_1s_deg=float(err[late, i].max()) if late.any() else math.nan,
+                max_abs_err_after_1s_deg=float(err[late, i].max()) if late.any() else None,
                 settle_time_s=settle, rms_err_deg=float(np.sqrt(np.mean(err[:, i] ** 2))),
-                peak_torque_Nm=float(np.abs(self.tau[:, i]).max())))
+                peak_torque_Nm=float(max(np.abs(self.tau[:, i]).max(), *self.tau_peak[i:i + 1]))))
         return out
 
-    def all_below(self, *, after: float = 1.0, bound_deg: float = ERROR_BOUND_DEG) -> bool:
-        """Every joint's |e| below `bound_deg` for t >= t0 + `after`."""
-        return all(m.max_abs_err_after_1s_deg < bound_deg for m in self.metrics(after=after, bound_deg=bound_deg))
+    def all_below(self, *, after: float = 1.0, bound_deg: float = ERROR_BOUND_DEG) -> bool | None:
+        """Every joint's |e| below `bound_deg` for t >= t0 + `after` (``None`` when the run is shorter)."""
+        worst = [m.max_abs_err_after_1s_deg for m in self.metrics(after=after, bound_deg=bound_deg)]
+        return None if None in worst else all(w < bound_deg for w in worst)
 
     # files ----------------------------------------------------------------------------------------
     def save(self, path: str | Path) -> Path:
@@ -125,7 +134,7 @@ class SimulationResult:
         buf = io.BytesIO()
         np.savez_compressed(
             buf, t=self.t, q=self.q, v=self.v, qd=self.qd, qd_dot=self.qd_dot, tau=self.tau, state=self.state,
-            true_state=self.true_state, joint_names=np.array(self.joint_names),
+            true_state=self.true_state, tau_peak=self.tau_peak, joint_names=np.array(self.joint_names),
             state_names=np.array(self.state_names, dtype=str),
             digits=np.array(json.dumps({d: list(i) for d, i in self.digits.items()})),
             metadata=np.array(json.dumps(self.metadata, default=_jsonable)),
@@ -145,7 +154,8 @@ class SimulationResult:
                            state=z["state"], joint_names=[str(n) for n in z["joint_names"]],
                            digits={d: tuple(i) for d, i in json.loads(str(z["digits"])).items()},
                            state_names=[str(n) for n in z["state_names"]], true_state=z["true_state"],
-                           metadata=json.loads(str(z["metadata"])))
+                           metadata=json.loads(str(z["metadata"])),
+                           tau_peak=z["tau_peak"] if "tau_peak" in z else np.zeros(0))
         except (OSError, KeyError, ValueError) as exc:
             raise InputError("path", f"{path} is not a prosthand simulation result ({exc})", str(path)) from None
 

@@ -23,6 +23,7 @@ from typing import Protocol
 import numpy as np
 import pinocchio as pin
 
+from .._arrays import numbers
 from ..control import Controller
 from ..errors import ConfigError, SimulationError
 from ..model import Hand
@@ -32,6 +33,9 @@ from .reference import ReferenceTable
 from .result import SimulationResult
 
 __all__ = ["SimulationOptions", "JointReference", "simulate", "sampled_stability", "SampledControlWarning"]
+
+
+_STABILITY_EVERY = 200  # control periods between the sampled loop's stability checks
 
 
 class SampledControlWarning(UserWarning):
@@ -53,7 +57,7 @@ class SimulationOptions:
 
     Attributes:
         duration: Simulated time, s (from the plan's t0).
-        dt: Integration step, s (continuous control) or the largest plant substep (sampled).
+        dt: Sampled control only: the largest plant substep (RK4) within a control period, s.
         control: ``"continuous"`` or ``"sampled"``.
         rate: Control rate for sampled control, Hz.
         seed: Seed of the measurement-noise generator.
@@ -100,31 +104,49 @@ class SimulationOptions:
         for key in ("duration", "dt", "rate", "max_speed", "tolerance", "velocity_scale", "initial_step",
                     "max_step", "max_growth", "reference_spacing", "output_rate", "noise_rate"):
             value = getattr(self, key)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"simulation.{key}", f"expected a positive number, got {value!r}", value)
         if self.control not in ("continuous", "sampled"):
             raise ConfigError("simulation.control", f"expected 'continuous' or 'sampled', got {self.control!r}",
                               self.control)
-        if not isinstance(self.seed, int) or isinstance(self.seed, bool):
-            raise ConfigError("simulation.seed", f"expected an integer, got {self.seed!r}", self.seed)
-        if not isinstance(self.jacobian_every, int) or self.jacobian_every < 1:
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+            raise ConfigError("simulation.seed", f"expected an integer >= 0, got {self.seed!r}", self.seed)
+        every = self.jacobian_every
+        if isinstance(every, bool) or not isinstance(every, int) or every < 1:
             raise ConfigError("simulation.jacobian_every", f"expected an integer >= 1, got {self.jacobian_every!r}",
                               self.jacobian_every)
-        if self.fixed_step is not None and not (isinstance(self.fixed_step, (int, float)) and
-                                                 0 < self.fixed_step <= self.duration):
+        step = self.fixed_step
+        if step is not None and (isinstance(step, bool) or not isinstance(step, (int, float))
+                                 or not 0 < step <= self.duration):
             raise ConfigError("simulation.fixed_step", f"expected a step in (0, duration], got {self.fixed_step!r}",
                               self.fixed_step)
-        if self.dt > self.duration:
-            raise ConfigError("simulation.dt", f"{self.dt} s is longer than the duration {self.duration} s",
-                              self.dt)
+        if self.control == "sampled":
+            periods = self.duration * self.rate
+            if abs(periods - round(periods)) > 1e-9 * max(1.0, periods) or round(periods) < 1:
+                raise ConfigError("simulation.duration", f"{self.duration} s is not a whole number of control "
+                                  f"periods at {self.rate:g} Hz", self.duration)
+            if self.dt > 1.0 / self.rate * 1.000001 and self.dt > self.duration:
+                raise ConfigError("simulation.dt", f"{self.dt} s is longer than the duration {self.duration} s",
+                                  self.dt)
+        if self.max_growth <= 1.0:
+            raise ConfigError("simulation.max_growth", f"expected a factor > 1, got {self.max_growth}",
+                              self.max_growth)
+        if self.duration * max(self.output_rate, self.noise_rate) > 5e7:
+            raise ConfigError("simulation.output_rate", f"{self.duration} s at {self.output_rate:g} Hz (noise at "
+                              f"{self.noise_rate:g} Hz) is more than 5e7 samples", self.output_rate)
+        for key in ("q0", "v0"):
+            value = getattr(self, key)
+            if value is not None:
+                numbers(f"simulation.{key}", value, ConfigError)
 
 
 def _initial(key: str, value, nv: int) -> np.ndarray:
     if value is None:
         return np.zeros(nv)
-    a = np.asarray(value, dtype=float)
+    a = numbers(f"simulation.{key}", value, ConfigError)
     if a.shape != (nv,) or not np.all(np.isfinite(a)):
-        raise ConfigError(f"simulation.{key}", f"expected {nv} finite numbers", value)
+        raise ConfigError(f"simulation.{key}", f"expected {nv} finite numbers (one per joint), got shape {a.shape}",
+                          value)
     return a
 
 
@@ -194,7 +216,9 @@ def simulate(plant_hand: Hand, controller: Controller, plan: JointReference,
         metadata: Extra JSON-able entries stored with the result.
 
     Returns:
-        The :class:`SimulationResult` (logged every step or control period).
+        The :class:`SimulationResult`: continuous control resampled on a uniform grid at
+        ``options.output_rate`` (the peak torque is over every step), sampled control
+        logged every control period.
 
     Raises:
         SimulationError: A non-finite state or a blow-up; ``partial`` holds the run so far.
@@ -206,8 +230,6 @@ def simulate(plant_hand: Hand, controller: Controller, plan: JointReference,
     rng = np.random.default_rng(options.seed)
     t0 = float(plan.t0)
     run = _sampled if options.control == "sampled" else _continuous
-    if options.control == "sampled":
-        sampled_stability(plant_hand, controller, options.rate, q0)
     started = time.perf_counter()
     reference = ReferenceTable(plan, t0, t0 + options.duration, options.reference_spacing) \
         if options.control == "continuous" else plan
@@ -220,10 +242,13 @@ def simulate(plant_hand: Hand, controller: Controller, plan: JointReference,
             "seed": options.seed, "steps": steps, "wall_time_s": wall, "controller": controller.name,
             **(metadata or {})}
     meta.update(log.metadata)
+    true_state = meta.pop("true_state", None)
     arrays = log.arrays()
+    tau_peak = np.abs(arrays["tau"]).max(axis=0) if arrays["t"].size else None
     if options.control == "continuous":
         arrays = resample(arrays, options.output_rate)
-    result = SimulationResult.from_arrays(arrays, reference, plant_hand, controller, meta)
+    result = SimulationResult.from_arrays(arrays, reference, plant_hand, controller, meta, true_state=true_state,
+                                          tau_peak=tau_peak)
     if fault is not None:
         message, t_fault, joint = fault
         raise SimulationError(message, time=t_fault, joint=joint, partial=result)
@@ -389,10 +414,22 @@ def _sampled(hand: Hand, controller: Controller, plan, options, plant, q, v, rng
     s = controller.initial_state()
     log = _Log(nv, s.size)
     every = max(1, n_samples // 100)
+    warned = False
     for k in range(n_samples + 1):
+        if not warned and k % _STABILITY_EVERY == 0 and k < n_samples:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                sampled_stability(hand, controller, options.rate, q, v, tuple(r[k] for r in ref), s,
+                                  when="at the start" if k == 0 else f"at t = {t_k[k]:.3g} s")
+            for w in caught:
+                warnings.warn(w.message, stacklevel=4)
+            warned = bool(caught)
         qm = q + plant.noise_q * rng.standard_normal(nv) if plant.noise_q > 0 else q
         vm = v + plant.noise_v * rng.standard_normal(nv) if plant.noise_v > 0 else v
         tau, s_dot = controller.output(qm, vm, ref[0][k], ref[1][k], ref[2][k], s)
+        fault = _check_law(tau, np.zeros(nv), t_k[k], names)
+        if fault is not None:
+            return log, k, fault
         if limit is not None:
             tau = np.clip(tau, -limit, limit)
         log.add(t_k[k], q, v, tau, s)
@@ -416,35 +453,46 @@ def _sampled(hand: Hand, controller: Controller, plan, options, plant, q, v, rng
     return log, n_samples, None
 
 
-def sampled_stability(hand: Hand, controller: Controller, rate: float, q0: np.ndarray, *,
-                      warn: bool = True) -> float:
-    """Spectral radius of the sampled linear feedback loop at `rate` (Hz), worst over q0 and the limits' middle.
+def _sampled_radius(m_inv: np.ndarray, Tq: np.ndarray, Tv: np.ndarray, rate: float) -> float:
+    """Spectral radius of tau = Tq q + Tv v held over T = 1/rate on q_ddot = M^-1 tau (zero-order hold)."""
+    T, n = 1.0 / rate, m_inv.shape[0]
+    a = np.block([[np.eye(n) + 0.5 * T * T * (m_inv @ Tq), T * np.eye(n) + 0.5 * T * T * (m_inv @ Tv)],
+                  [T * (m_inv @ Tq), np.eye(n) + T * (m_inv @ Tv)]])
+    return float(np.max(np.abs(np.linalg.eigvals(a))))
 
-    The law's feedback tau = -Kq q - Kv v held over T = 1/rate on the plant
-    q_ddot = M^-1 tau gives x_{k+1} = (Ad - Bd K) x_k; a radius >= 1 is unstable.
-    Warns (:class:`SampledControlWarning`) when the radius is >= 1.
+
+def sampled_stability(hand: Hand, controller: Controller, rate: float, q: np.ndarray, v: np.ndarray,
+                      reference: tuple[np.ndarray, np.ndarray, np.ndarray], state: np.ndarray, *,
+                      warn: bool = True, when: str = "at the start") -> float:
+    """Spectral radius of the sampled feedback loop at `rate` (Hz), linearised at one state.
+
+    The law's own linear part (``Controller.linearize``: for the adaptive law the
+    finite-difference torque Jacobian, which includes the estimate's velocity feedback
+    Lambda M_hat) held over T = 1/rate on the plant q_ddot = M^-1 tau gives
+    x_{k+1} = A x_k; a radius >= 1 is unstable. The simulator checks at the start and
+    again during the run, because the adaptive law's estimate makes it stiffer.
+    Warns (:class:`SampledControlWarning`, once per call) when the radius is >= 1,
+    with the rate the loop needs.
+
+    Args:
+        q, v: (nv,) state, rad and rad/s. reference: qd, qd_dot, qd_ddot, each (nv,).
+        state: The law's internal state. when: Text for the warning ("at t = 1.2 s").
 
     Returns:
-        The largest spectral radius found.
+        The spectral radius.
     """
-    Kq, Kv = controller.feedback_gains()
-    if not np.any(Kq) and not np.any(Kv):
-        return 0.0
-    T, n = 1.0 / rate, hand.nv
-    worst = 0.0
-    for q in (q0, 0.5 * (hand.lower + hand.upper)):
-        m_inv = np.linalg.inv(hand.mass_matrix(q))
-        ad = np.block([[np.eye(n), T * np.eye(n)], [np.zeros((n, n)), np.eye(n)]])
-        bd = np.vstack([0.5 * T**2 * m_inv, T * m_inv])
-        worst = max(worst, float(np.max(np.abs(np.linalg.eigvals(ad - bd @ np.hstack([Kq, Kv]))))))
-    if warn and worst >= 1.0:
+    _, _, lin = controller.linearize(q, v, *reference, state)
+    m_inv = np.linalg.inv(hand.mass_matrix(q))
+    radius = _sampled_radius(m_inv, lin.Tq, lin.Tv, rate)
+    if warn and radius >= 1.0:
         low, high = rate, rate
-        while high < 1e7 and sampled_stability(hand, controller, high, q0, warn=False) >= 1.0:
+        while high < 1e8 and _sampled_radius(m_inv, lin.Tq, lin.Tv, high) >= 1.0:
             low, high = high, 2.0 * high
         for _ in range(30):  # bisect the stability boundary
             mid = 0.5 * (low + high)
-            low, high = (mid, high) if sampled_stability(hand, controller, mid, q0, warn=False) >= 1.0 else (low, mid)
+            low, high = (mid, high) if _sampled_radius(m_inv, lin.Tq, lin.Tv, mid) >= 1.0 else (low, mid)
         warnings.warn(SampledControlWarning(
-            f"the {controller.name} gains are unstable sampled at {rate:g} Hz (spectral radius {worst:.3g} >= 1): "
-            f"expect divergence; the loop needs a rate above about {high:.0f} Hz (or lower gains)"), stacklevel=3)
-    return worst
+            f"the {controller.name} gains are unstable sampled at {rate:g} Hz {when} (spectral radius "
+            f"{radius:.3g} >= 1): expect divergence; the loop needs a rate above about {high:.0f} Hz "
+            "(or lower gains)"), stacklevel=3)
+    return radius
