@@ -325,3 +325,16 @@ class _Interrupting:
     def write(self, data):
         self.f.write(data[:3])
         raise KeyboardInterrupt
+
+
+def test_computed_torque_error_follows_the_analytic_solution(hand, plan):
+    """With the true model, e_ddot + 2 Lambda e_dot + Lambda^2 e = 0: e(t) = (e0 + (e_dot0 + Lambda e0) t) exp(-Lambda t).
+    The plan starts at rest (e_dot0 = 0) and the hand at q = 0."""
+    from prosthand.control import ComputedTorqueController
+
+    lam = 7.0
+    res = simulate(hand, ComputedTorqueController(hand, Lambda=lam), plan,
+                   SimulationOptions(duration=1.0, tolerance=1e-8))
+    e0 = plan.sample(0.0)[0][0]
+    analytic = (e0[None, :] * (1.0 + lam * res.t[:, None])) * np.exp(-lam * res.t[:, None])
+    np.testing.assert_allclose(res.error, analytic, atol=2e-6 * np.abs(e0).max())

@@ -129,6 +129,7 @@ class Hand:
         self._data_up, self._data_down = self._model_up.createData(), self._model_down.createData()
         self._digit_hands: dict[str, Hand] = {}
         self._geometry: dict[str, pin.GeometryModel] = {}
+        self._lower = np.tril_indices(self.nv, -1)
 
     # structure ----------------------------------------------------------------------------------
     def _descends(self, joint: int, ancestor: int) -> bool:
@@ -188,8 +189,9 @@ class Hand:
     def mass_matrix(self, q) -> np.ndarray:
         """Joint-space inertia matrix M(q), (nv, nv), symmetric positive definite, kg m^2."""
         q = vector("q", q, self.nq)
-        m = pin.crba(self.model, self._data, q)
-        return np.triu(m) + np.triu(m, 1).T
+        m = pin.crba(self.model, self._data, q).copy()  # Pinocchio fills the upper triangle
+        m[self._lower] = m.T[self._lower]
+        return m
 
     def coriolis_matrix(self, q, v) -> np.ndarray:
         """Christoffel Coriolis matrix C(q, v), (nv, nv), N m s/rad: Mdot - 2C is skew-symmetric."""
