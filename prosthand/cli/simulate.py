@@ -98,12 +98,15 @@ def print_table(info: dict, estimates) -> None:
     print(f"{info['scenario']} scenario, {info['controller']} control"
           + (f" ({info['params']} parameters)" if info["params"] else "")
           + f": {info['duration_s']:.3g} s simulated in {info['wall_time_s']:.2f} s wall, {info['steps']} steps")
-    print(f"\n{'joint':<14}{'digit':<8}{'max|e| after 1 s':>18}{'|e| < 1 deg from':>18}{'RMS e':>10}{'peak |tau|':>13}")
+    wj = max(14, *(len(j["name"]) + 2 for j in info["joints"]))
+    wd = max(8, *(len(j["digit"]) + 2 for j in info["joints"]))
+    print(f"\n{'joint':<{wj}}{'digit':<{wd}}{'max|e| after 1 s':>18}{'|e| < 1 deg from':>18}{'RMS e':>11}"
+          f"{'peak |tau|':>13}")
     for j in info["joints"]:
         settle = "never" if j["settle_time_s"] is None else f"{j['settle_time_s']:.3f} s"
         late = j["max_abs_err_after_1s_deg"]
         late_text = f"{late:>14.4f} deg" if late is not None else f"{'(run < 1 s)':>18}"
-        print(f"{j['name']:<14}{j['digit']:<8}{late_text}{settle:>18}"
+        print(f"{j['name']:<{wj}}{j['digit']:<{wd}}{late_text}{settle:>18}"
               f"{j['rms_err_deg']:>7.3f} deg{j['peak_torque_Nm']:>9.4f} N m")
     verdict = {True: "yes", False: "NO", None: "- (the run is shorter than 1 s)"}[info["all_below_1deg_after_1s"]]
     print(f"\nevery joint below 1 deg after 1 s: {verdict}")
