@@ -324,7 +324,7 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
             break
         m_inv = pin.computeMinverse(model, data, q)  # upper triangle only
         m_inv[lower] = m_inv.T[lower]
-        Ts = lin.Ts
+        Ts, keep = lin.Ts, None
         if limit is not None and np.any(saturated := np.abs(tau) >= limit):
             # a saturated joint's torque no longer depends on the state: neither may its linear part
             keep = (~saturated).astype(float)[:, None]
@@ -385,6 +385,8 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
             if jac_age > 0:  # a stale torque Jacobian may be the cause: refresh it for the retry
                 _, _, fresh = controller.linearize(q + n_q, v + n_v, *ref1, s, torque_jacobian=True)
                 Tq, Tv, jac_age = fresh.Tq, fresh.Tv, 0
+                if keep is not None:
+                    Tq, Tv = Tq * keep, Tv * keep
                 Bq, Bv = m_inv @ Tq, m_inv @ Tv
         t, q, v, s = t + h, q3, v3, s3
         steps += 1
