@@ -23,7 +23,7 @@ Spiteri's ARS(2,2,2) (Appl. Numer. Math. 25, 1997): second order, its implicit
 part L-stable, its last stage the step's result. Each step costs two evaluations
 of the law and of the forward dynamics, one computeMinverse and one small
 linear solve. Steps are adaptive: the embedded IMEX Euler solution (explicit at
-t, implicit at t + h) gives an O(h^2) estimate, its velocity part filtered
+t, implicit at t + h) gives an O(h^2) estimate, its velocity part filtered twice
 through the stage solve (Shampine's device) so that damped stiff components do
 not shrink the step.
 
