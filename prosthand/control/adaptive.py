@@ -109,6 +109,3 @@ class AdaptiveController(Controller):
         Tq, Tv = torque_jacobians(torque, q, v, tau, self._groups) if torque_jacobian else (None, None)
         gy_t = self._gain(y.T)
         return tau, gy_t @ r, LinearPart(Tq=Tq, Tv=Tv, Ts=y, Sq=-gy_t * self._Lambda, Sv=-gy_t)
-
-    def feedback_gains(self):
-        return np.diag(self._KD * self._Lambda), np.diag(self._KD)

@@ -10,11 +10,12 @@ control (the default, as in the paper) and sampled control share one law:
 Controllers see only what a real controller would: measurements, the plan, and
 the model they were built with. They never import the simulator.
 
-``feedback_gains()`` returns the law's linear feedback ``tau = -Kq q - Kv v + ...``
-(the sampled-control stability check uses it), and ``linearize()`` the torque and
-state derivative with their dominant linear dependence on (q, v, state), a
-:class:`LinearPart`: the simulator's IMEX integrator treats exactly this part
-implicitly, because it is what makes the closed loop stiff.
+``linearize()`` returns the torque and state derivative with their dominant linear
+dependence on (q, v, state), a :class:`LinearPart`: the simulator's IMEX integrator
+treats exactly this part implicitly, because it is what makes the closed loop stiff,
+and the sampled-control stability check uses it. A law decoupled by digit gets it by
+finite differences (set ``self._groups``); a linear law may instead give its gains
+in ``feedback_gains()``.
 """
 
 from __future__ import annotations
@@ -177,9 +178,12 @@ class Controller(ABC):
         """Torque (nv,) N m and internal-state derivative for measured ``q`` (rad), ``v`` (rad/s)
         and reference ``qd, qd_dot, qd_ddot`` (rad, rad/s, rad/s^2). No argument checks (hot path)."""
 
-    @abstractmethod
     def feedback_gains(self) -> tuple[np.ndarray, np.ndarray]:
-        """(Kq, Kv), each (nv, nv): the law's linear feedback tau = -Kq q - Kv v + (rest)."""
+        """(Kq, Kv), each (nv, nv): the law's linear feedback tau = -Kq q - Kv v + (rest).
+
+        Only :meth:`linearize`'s fallback for laws without digit groups uses it."""
+        raise NotImplementedError(f"{type(self).__name__} declares neither digit groups (self._groups) for "
+                                  "finite differences nor feedback_gains(); linearize() needs one of them")
 
     def linearize(self, q: np.ndarray, v: np.ndarray, qd: np.ndarray, qd_dot: np.ndarray,
                   qd_ddot: np.ndarray, state: np.ndarray, *,

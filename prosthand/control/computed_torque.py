@@ -24,8 +24,6 @@ class InverseDynamics(Protocol):
 
     def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray: ...
 
-    def mass_matrix(self, q: np.ndarray) -> np.ndarray: ...
-
 
 class ComputedTorqueController(Controller):
     """tau = M (qd_ddot + Kv e_dot + Kp e) + C q_dot + g, with the given (known) model.
@@ -45,14 +43,10 @@ class ComputedTorqueController(Controller):
         self.Kp = lam**2 if Kp is None else _positive("gains.Kp", Kp, self.nv)
         self.Kv = 2.0 * lam if Kv is None else _positive("gains.Kv", Kv, self.nv)
         self.state_names = []
-        digits = getattr(dynamics, "digits", None)  # the law is decoupled by digit: cheap Jacobians
-        self._groups = digit_groups(digits, self.nv) if digits else None
+        # the law is decoupled by digit: cheap Jacobians (a model without digits is one coupled digit)
+        digits = getattr(dynamics, "digits", None) or {"all": tuple(range(self.nv))}
+        self._groups = digit_groups(digits, self.nv)
 
     def output(self, q, v, qd, qd_dot, qd_ddot, state):
         a = qd_ddot + self.Kv * (qd_dot - v) + self.Kp * (qd - q)
         return self.dynamics.inverse_dynamics(q, v, a), state
-
-    def feedback_gains(self):
-        """The feedback depends on M(q): M(q) (Kp, Kv) at q = 0 (``linearize`` uses the exact Jacobian)."""
-        m = self.dynamics.mass_matrix(np.zeros(self.nv))
-        return m * self.Kp[None, :], m * self.Kv[None, :]
