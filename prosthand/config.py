@@ -37,7 +37,7 @@ default). Every key, with its default::
     control = "continuous"         # continuous | sampled
     rate = 1000.0                  # Hz, sampled control
     dt = 1e-3                      # s, largest plant substep of sampled control
-    tolerance = 1e-4               # local error tolerance of the adaptive step (see SimulationOptions)
+    tolerance = 7e-5               # local error tolerance of the adaptive step (see SimulationOptions)
     velocity_scale = 0.003         # s: the velocity tolerance is tolerance / velocity_scale
     seed = 0
 """

@@ -15,6 +15,7 @@ computed torque is the known-parameter baseline and gets the true plant).
 
 from __future__ import annotations
 
+import functools
 import importlib.metadata
 import platform
 from collections.abc import Callable
@@ -93,14 +94,19 @@ def build_controller(hand: Hand, config: SimulateConfig) -> Controller:
 
 
 def package_versions() -> dict[str, str]:
-    """Versions of Python and the packages a run depends on."""
-    out = {"python": platform.python_version()}
+    """Versions of Python and the packages a run depends on (read once per process)."""
+    return dict(_package_versions())
+
+
+@functools.lru_cache(maxsize=1)
+def _package_versions() -> tuple[tuple[str, str], ...]:
+    out = [("python", platform.python_version())]
     for name in ("prosthand", "pin", "numpy", "example-robot-data", "meshcat", "matplotlib"):
         try:
-            out[name] = importlib.metadata.version(name)
+            out.append((name, importlib.metadata.version(name)))
         except importlib.metadata.PackageNotFoundError:
-            out[name] = "not installed"
-    return out
+            out.append((name, "not installed"))
+    return tuple(out)
 
 
 def run(hand: Hand, config: SimulateConfig = SimulateConfig(), *,

@@ -41,6 +41,9 @@ class RegressorDynamics(Protocol):
     def slotine_li_unchecked(self, q: np.ndarray, v: np.ndarray, vr: np.ndarray,
                              ar: np.ndarray) -> np.ndarray: ...
 
+    def tracking_regressor(self, q: np.ndarray, v: np.ndarray, r: np.ndarray, ar: np.ndarray) -> np.ndarray:
+        """Y(q, v, v + r, ar): the Slotine-Li regressor from the filtered error r."""
+
 
 class AdaptiveController(Controller):
     """Adaptive tracking control (eqs. 34-39); the internal state is the estimate pi_hat.
@@ -65,21 +68,24 @@ class AdaptiveController(Controller):
         self.state_names = dynamics.parameter_names()
         self._Lambda, self._KD = gains.Lambda, gains.KD
         self._Gamma_inv = gains.Gamma_inv
-        self._regressor = dynamics.slotine_li_unchecked
+        self._regressor = dynamics.tracking_regressor
         self._groups = digit_groups(dynamics.digits, self.nv)
+        self._diagonal_gain = self._Gamma_inv.ndim == 1
 
     def initial_state(self) -> np.ndarray:
         return self.pi0.copy()
 
     def _regressor_and_r(self, q, v, qd, qd_dot, qd_ddot):
-        """Y(q, q_dot, qr_dot, qr_ddot) and r (tracking_errors() inlined: this is the closed loop's hot path)."""
+        """Y(q, q_dot, qr_dot, qr_ddot) and r (tracking_errors() inlined: this is the closed loop's hot path,
+        with qr_dot = q_dot + r and qr_ddot = qd_ddot + Lambda e_dot)."""
         lam = self._Lambda
-        qr_dot = qd_dot + lam * (qd - q)
-        return self._regressor(q, v, qr_dot, qd_ddot + lam * (qd_dot - v)), qr_dot - v
+        e_dot = qd_dot - v
+        r = e_dot + lam * (qd - q)
+        return self._regressor(q, v, r, qd_ddot + lam * e_dot), r
 
     def output(self, q, v, qd, qd_dot, qd_ddot, state):
         y, r = self._regressor_and_r(q, v, qd, qd_dot, qd_ddot)
-        return y @ state + self._KD * r, self._gain(r @ y)
+        return y @ state + self._KD * r, self._Gamma_inv * (r @ y) if self._diagonal_gain else self._gain(r @ y)
 
     def _gain(self, x: np.ndarray) -> np.ndarray:
         """Gamma^-1 x for a vector or a matrix x (rows = parameters): a diagonal gain scales rows."""
@@ -108,4 +114,5 @@ class AdaptiveController(Controller):
 
         Tq, Tv = torque_jacobians(torque, q, v, tau, self._groups) if torque_jacobian else (None, None)
         gy_t = self._gain(y.T)
-        return tau, gy_t @ r, LinearPart(Tq=Tq, Tv=Tv, Ts=y, Sq=-gy_t * self._Lambda, Sv=-gy_t)
+        sv = -gy_t
+        return tau, gy_t @ r, LinearPart(Tq=Tq, Tv=Tv, Ts=y, Sq=sv * self._Lambda, Sv=sv)

@@ -502,6 +502,10 @@ class ClosedFormHand:
         inner loops (all digits in one sparse evaluation, see ``_StackedRegressor``)."""
         return self._regressor(q, v, vr, ar)
 
+    def tracking_regressor(self, q: np.ndarray, v: np.ndarray, r: np.ndarray, ar: np.ndarray) -> np.ndarray:
+        """Y(q, v, v + r, ar), unchecked: the Slotine-Li regressor from the filtered error r = qr_dot - q_dot."""
+        return self._regressor(q, v, v + r, ar)
+
     def __repr__(self) -> str:
         return (f"ClosedFormHand({self.hand.urdf_path!r}, digits={list(self.digits)}, "
                 f"n_parameters={self._nb}, lateral={self.lateral})")

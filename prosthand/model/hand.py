@@ -121,12 +121,12 @@ class Hand:
             name: tuple(model.joints[i].idx_q for i in members) for name, members in zip(names, groups)}
         self.fingertip_frames: dict[str, str] = {
             name: self._distal_frame(members[-1]) for name, members in zip(names, groups)}
-        # The Slotine-Li regressor takes two regressor calls on copies of the model
-        # whose gravity is scaled by +1/2 and -1/2 (see slotine_li_regressor).
-        self._model_up, self._model_down = pin.Model(model), pin.Model(model)
-        self._model_up.gravity = pin.Motion(0.5 * model.gravity.linear, np.zeros(3))
-        self._model_down.gravity = pin.Motion(-0.5 * model.gravity.linear, np.zeros(3))
-        self._data_up, self._data_down = self._model_up.createData(), self._model_down.createData()
+        # The Slotine-Li regressor takes two regressor calls: one on the model, one on a copy
+        # without gravity (see slotine_li_regressor), each with its own data.
+        self._model_still = pin.Model(model)
+        self._model_still.gravity = pin.Motion.Zero()
+        self._data_sl, self._data_still = model.createData(), self._model_still.createData()
+        self._zero_v = np.zeros(model.nv)
         self._digit_hands: dict[str, Hand] = {}
         self._geometry: dict[str, pin.GeometryModel] = {}
         self._lower = np.tril_indices(self.nv, -1)
@@ -253,19 +253,24 @@ class Hand:
         h(v, w) = C(q, v) w the plain regressor Y(q, v, a; g) = Y_M a + Y_h(v, v) + Y_g
         is quadratic in v and linear in (a, g), and, exactly (to round-off)::
 
-            Y_SL = Y(q, (v + vr)/2, ar/2; g/2) - Y(q, (v - vr)/2, -ar/2; -g/2),
+            Y_SL = Y(q, (v + vr)/2, ar; g) - Y(q, (vr - v)/2, 0; 0),
 
-        two regressor calls on private copies of the model with gravity scaled by +-1/2.
+        two regressor calls, the second on a private copy of the model without gravity.
         """
         q, v = vector("q", q, self.nq), vector("v", v, self.nv)
         vr, ar = vector("vr", vr, self.nv), vector("ar", ar, self.nv)
-        return self.slotine_li_unchecked(q, v, vr, ar)
+        return self.tracking_regressor(q, v, vr - v, ar)
 
     def slotine_li_unchecked(self, q: np.ndarray, v: np.ndarray, vr: np.ndarray, ar: np.ndarray) -> np.ndarray:
         """:meth:`slotine_li_regressor` without the argument checks (for inner loops)."""
-        half_ar = 0.5 * ar
-        y = pin.computeJointTorqueRegressor(self._model_up, self._data_up, q, 0.5 * (v + vr), half_ar)
-        return y - pin.computeJointTorqueRegressor(self._model_down, self._data_down, q, 0.5 * (v - vr), -half_ar)
+        return self.tracking_regressor(q, v, vr - v, ar)
+
+    def tracking_regressor(self, q: np.ndarray, v: np.ndarray, r: np.ndarray, ar: np.ndarray) -> np.ndarray:
+        """Y(q, v, v + r, ar), (nv, 10 nv), unchecked: the Slotine-Li regressor from the filtered error
+        r = qr_dot - q_dot (rad/s) the adaptive law already has (its hot path: three vector operations)."""
+        half_r = 0.5 * r
+        y = pin.computeJointTorqueRegressor(self.model, self._data_sl, q, v + half_r, ar)
+        return y - pin.computeJointTorqueRegressor(self._model_still, self._data_still, q, half_r, self._zero_v)
 
     def check_parameters(self, pi) -> list[BodyConsistency]:
         """Physical consistency of a (10 nv,) parameter vector, one entry per body (pseudo-inertia test)."""

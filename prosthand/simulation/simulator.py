@@ -68,15 +68,16 @@ class SimulationOptions:
         tolerance: Local error tolerance of the adaptive step (continuous control), on
             the embedded IMEX Euler estimate: `tolerance` rad on q and
             `tolerance / velocity_scale` rad/s on q_dot (filtered through the stage solve),
-            per step. The defaults keep the paper's 20 s scenario within 0.002 deg of a
-            converged run with standard parameters, 0.011 deg with base parameters, 0.007 deg
+            per step. The defaults keep the paper's 20 s scenario within 0.0011 deg of a
+            converged run with standard parameters, 0.0073 deg with base parameters, 0.0048 deg
             under computed torque (``benchmarks/bench_closed_loop.py`` measures it).
         velocity_scale: See `tolerance`, s.
         initial_step, max_step: Step size bounds, s. max_growth: largest step growth factor.
         fixed_step: If set, integrate with this fixed step (s) and no error control
             (for convergence studies and bitwise comparisons; continuous control only).
         jacobian_every: Steps between refreshes of the law's torque Jacobian (also refreshed
-            after every rejected step).
+            after every rejected step). Staler Jacobians cost accuracy in the base-parameter
+            transient that the error estimate does not see (0.009 deg at 10, 0.015 at 20).
         reference_spacing: Knot spacing of the tabulated reference, s.
         output_rate: Rate of the uniform time grid the result is resampled on, Hz.
     """
@@ -90,13 +91,13 @@ class SimulationOptions:
     q0: tuple[float, ...] | None = None
     v0: tuple[float, ...] | None = None
     max_speed: float = 1e4
-    tolerance: float = 1e-4
+    tolerance: float = 7e-5
     velocity_scale: float = 0.003
     initial_step: float = 1e-5
     max_step: float = 0.05
     max_growth: float = 2.0
     fixed_step: float | None = None
-    jacobian_every: int = 20
+    jacobian_every: int = 5
     reference_spacing: float = 0.02
     output_rate: float = 500.0
 
@@ -194,8 +195,11 @@ def resample(arrays: dict[str, np.ndarray], rate: float) -> dict[str, np.ndarray
     def hermite(p, dp):
         return h00 * p[i] + h10 * h * dp[i] + h01 * p[i + 1] + h11 * h * dp[i + 1]
 
-    def linear(x):
-        return (1 - s) * x[i] + s * x[i + 1]
+    def linear(x):  # x[i] + s (x[i + 1] - x[i]), the differences taken on the (few) steps
+        out = np.diff(x, axis=0)[i]
+        out *= s
+        out += x[i]
+        return out
 
     return {"t": grid, "q": hermite(arrays["q"], arrays["v"]), "v": hermite(arrays["v"], arrays["accel"]),
             "tau": linear(arrays["tau"]), "state": linear(arrays["state"])}
@@ -292,6 +296,7 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
         noise_q = plant.noise_q * rng.standard_normal((cells, nv))
         noise_v = plant.noise_v * rng.standard_normal((cells, nv))
     atol_q, atol_v = options.tolerance, options.tolerance / options.velocity_scale
+    max_speed2 = options.max_speed ** 2
 
     def plant_accel(t, q, v, tau):
         if limit is not None:
@@ -311,14 +316,16 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
             n_q, n_v = noise_q[cell], noise_v[cell]
             cell_end = t0 + (cell + 1) * period
         ref1 = ref(t)
-        tau, s_dot1, lin = controller.linearize(q + n_q, v + n_v, *ref1, s,
+        qm, vm = (q + n_q, v + n_v) if noisy else (q, v)  # what the controller measures
+        tau, s_dot1, lin = controller.linearize(qm, vm, *ref1, s,
                                                 torque_jacobian=jac_age >= options.jacobian_every)
         if lin.Tq is not None:
             Tq, Tv, jac_age = lin.Tq, lin.Tv, 0
         a1, applied = plant_accel(t, q, v, tau)
-        fault = _check_law(tau, a1, t, names)
-        if fault is not None:
-            return log, steps, fault
+        if not math.isfinite(tau @ tau + a1 @ a1):  # cheap test first; the details only on a fault
+            fault = _check_law(tau, a1, t, names)
+            if fault is not None:
+                return log, steps, fault
         log.add(t, q, v, applied, s, a1)
         if t >= t_end - 1e-12:
             break
@@ -331,44 +338,54 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
             Tq, Tv, Ts = Tq * keep, Tv * keep, Ts * keep
             jac_age = options.jacobian_every  # fresh Jacobians once the saturation ends
         Bq, Bv, Bs, Sq, Sv = m_inv @ Tq, m_inv @ Tv, m_inv @ Ts, lin.Sq, lin.Sv
-        # The implicit part is the law's linearisation about this step's start (q, v, s): it acts on
-        # deviations only, so the large, balanced feedback terms never pass through the frozen M^-1,
-        # and at the step's start f_E is the whole right-hand side.
+        # The implicit part is the law's linearisation about this step's start (t, q, v, s) in the
+        # tracking-error coordinates: f_I = J (x - x_n - (x_d(t') - x_d(t))), the feedback moving with
+        # the reference x_d = (qd, qd_dot), i.e. f_I = J (x - x_n) + F (t' - t) with F = -J x_d'. Left
+        # explicit, the reference's motion is a stiff forcing that lags the stages: the state sat off
+        # the slow manifold by O(h) (a plant acceleration of tens of rad/s^2 where the motion has ~1),
+        # which bounded the step (half the steps, the same deviation from converged runs). f_I acts
+        # on deviations only, so the large, balanced feedback terms never pass through the frozen
+        # M^-1, and at the step's start f_E is the whole right-hand side.
         fe1, se1 = a1, s_dot1
         last_bad = None
         while True:  # attempt a step of size h (retried smaller on rejection)
             h = min(h, t_end - t, cell_end - t) if noisy else min(h, t_end - t)
             hg = h * g
+            Fv, Fs = -(Bq @ ref1[1] + Bv @ ref1[2]), -(Sq @ ref1[1] + Sv @ ref1[2])  # (Bq, Bv may be fresh)
             solve = np.linalg.inv(eye - hg * (Bv + hg * Bq + hg * (Bs @ (Sv + hg * Sq))))
 
-            def implicit(q_star, v_star, s_star):
-                """The stage (q_i, v_i, s_i) = star + hg f_I(stage), and the implicit rates of v and s."""
-                dq0, dv0, ds0 = q_star - q + hg * v, v_star - v, s_star - s
-                dv = solve @ (dv0 + hg * (Bq @ dq0 + Bs @ (ds0 + hg * (Sq @ dq0))))
+            def implicit(dq_star, dv_star, ds_star, elapsed):
+                """The stage x_i = x_n + d_star + hg f_I(x_i, t + elapsed), given d_star = x_star - x_n:
+                its deviations (dq, dv, ds) from the step's start and the implicit rates of v and s."""
+                dq0 = dq_star + hg * v
+                dv0_t, ds0_t = dv_star + (hg * elapsed) * Fv, ds_star + (hg * elapsed) * Fs
+                dv = solve @ (dv0_t + hg * (Bq @ dq0 + Bs @ (ds0_t + hg * (Sq @ dq0))))
                 dq = dq0 + hg * dv
-                ds = ds0 + hg * (Sq @ dq + Sv @ dv)
-                return q + dq, v + dv, s + ds, (dv - dv0) / hg, (ds - ds0) / hg
+                si = Sq @ dq + Sv @ dv + elapsed * Fs
+                return dq, dv, ds_star + hg * si, (dv - dv_star) / hg, si
 
             # Stage 2 (time t + g h)
-            q2, v2, s2, fi2, si2 = implicit(q, v + hg * fe1, s + hg * se1)
-            tau2, s_dot2 = controller.output(q2 + n_q, v2 + n_v, *ref(t + hg), s2)
-            if not np.isfinite(tau2).all():  # remembered for the report if the steps underflow
-                last_bad = names[int(np.flatnonzero(~np.isfinite(tau2))[0])]
+            dq2, dv2, ds2, fi2, si2 = implicit(0.0, hg * fe1, hg * se1, hg)
+            q2, v2, s2 = q + dq2, v + dv2, s + ds2
+            tau2, s_dot2 = controller.output(*((q2 + n_q, v2 + n_v) if noisy else (q2, v2)), *ref(t + hg), s2)
+            if not math.isfinite(tau2 @ tau2) and not np.isfinite(tau2).all():  # for the report if the steps
+                last_bad = names[int(np.flatnonzero(~np.isfinite(tau2))[0])]  # underflow
             a2, _ = plant_accel(t + hg, q2, v2, tau2)
             fe2, se2 = a2 - fi2, s_dot2 - si2  # f_E = f - f_I at stage 2
             # Stage 3 (time t + h): the step's result
-            q3, v3, s3, fi3, si3 = implicit(q + h * (1.0 - g) * v2,
-                                            v + h * (d * fe1 + (1.0 - d) * fe2 + (1.0 - g) * fi2),
-                                            s + h * (d * se1 + (1.0 - d) * se2 + (1.0 - g) * si2))
+            c1, c2, c3 = h * d, h * (1.0 - d), h * (1.0 - g)
+            dq3, dv3, ds3, fi3, si3 = implicit(c3 * v2, c1 * fe1 + c2 * fe2 + c3 * fi2,
+                                               c1 * se1 + c2 * se2 + c3 * si2, h)
+            v3 = v + dv3
             # Embedded IMEX Euler (explicit at t, implicit at t + h): an O(h^2) local error estimate.
             # The velocity part is filtered twice through the stage solve (Shampine's device, as
             # RADAU5 does after a rejection): its stiff components, which the L-stable implicit part
-            # damps (a residual of the fast modes, |lambda| ~ 1e4 1/s, re-created each step), do not
-            # shrink the step. Measured: 40 % fewer steps than one filter, the same deviation from
-            # converged runs. The estimate's error enters as the velocity change it causes.
-            dv_err = v3 - v - h * (fe1 + fi3)
-            ds_err = s3 - s - h * (se1 + si3)
-            err = max(np.abs(q3 - q - h * v3).max() / atol_q,
+            # damps (the fast modes, |lambda| ~ 1e4 1/s), do not shrink the step. Measured on the
+            # paper's scenario with base parameters: half the deviation from a converged run of one
+            # filter, with 3 % fewer steps. The estimate's error enters as the velocity change it causes.
+            dv_err = dv3 - h * (fe1 + fi3)
+            ds_err = ds3 - h * (se1 + si3)
+            err = max(np.abs(dq3 - h * v3).max() / atol_q,
                       np.abs(solve @ (solve @ (dv_err + h * (Bs @ ds_err)))).max() / atol_v)
             if not err < 1e10:  # NaN included
                 err = 1e10
@@ -385,18 +402,19 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
                 return log, steps, (f"step size underflow at t = {t:.6g} s, worst at joint '{worst}' (the "
                                     "closed loop is not integrable at this tolerance)", t, worst)
             if jac_age > 0:  # a stale torque Jacobian may be the cause: refresh it for the retry
-                _, _, fresh = controller.linearize(q + n_q, v + n_v, *ref1, s, torque_jacobian=True)
+                _, _, fresh = controller.linearize(qm, vm, *ref1, s, torque_jacobian=True)
                 Tq, Tv, jac_age = fresh.Tq, fresh.Tv, 0
                 if keep is not None:
                     Tq, Tv = Tq * keep, Tv * keep
                 Bq, Bv = m_inv @ Tq, m_inv @ Tv
-        t, q, v, s = t + h, q3, v3, s3
+        t, q, v, s = t + h, q + dq3, v3, s + ds3
         steps += 1
         jac_age += 1
         h = fixed or min(h * factor, options.max_step)
-        fault = _check(q, v, t, names, options.max_speed)
-        if fault is not None:
-            return log, steps, fault
+        if not (v @ v < max_speed2 and math.isfinite(q @ q)):  # sufficient for max|v| < max_speed
+            fault = _check(q, v, t, names, options.max_speed)
+            if fault is not None:
+                return log, steps, fault
         if progress is not None and (t - t0) / options.duration >= next_report:
             progress((t - t0) / options.duration)
             next_report += 0.01
