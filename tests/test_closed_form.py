@@ -207,6 +207,8 @@ def test_closed_form_hand_matches_hand(model, rng):
         assert_close(y @ closed.parameters(), model.slotine_li_regressor(q[i], v[i], vr[i], ar[i]) @
                      model.parameters())
         np.testing.assert_array_equal(closed.slotine_li_unchecked(q[i], v[i], vr[i], ar[i]), y)
+        np.testing.assert_allclose(closed.tracking_regressor(q[i], v[i], vr[i] - v[i], ar[i]), y, rtol=0,
+                                   atol=1e-13 * np.abs(y).max())
 
 
 def test_stacked_regressor_equals_chain_regressor(hand, rng):

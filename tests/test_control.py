@@ -59,6 +59,11 @@ def test_torque_jacobian_matches_central_differences(hand, rng):
         jv[:, k] = (law(q, v + d, qd, qd_dot, qd_ddot, pi_hat) - law(q, v - d, qd, qd_dot, qd_ddot, pi_hat)) / 2e-6
     for got, want in ((lin.Tq, jq), (lin.Tv, jv)):
         np.testing.assert_allclose(got, want, atol=1e-5 * np.abs(want).max())
+    # the velocity-only refresh the integrator does most steps: the same Tv, no Tq
+    tau_v, _, only_v = law.linearize(q, v, qd, qd_dot, qd_ddot, pi_hat, torque_jacobian="velocity")
+    assert only_v.Tq is None
+    np.testing.assert_array_equal(only_v.Tv, lin.Tv)
+    np.testing.assert_array_equal(tau_v, tau)
     # Jacobians are block-diagonal by digit: the laws are decoupled
     for d, idx in hand.digits.items():
         others = [i for i in range(hand.nv) if i not in idx]
@@ -83,6 +88,11 @@ def test_torque_jacobians_of_a_linear_law_are_exact(hand, rng):
     jq, jv = torque_jacobians(law, q, v, law(q, v), digit_groups(hand.digits, hand.nv))
     np.testing.assert_allclose(jq, a, atol=1e-7)
     np.testing.assert_allclose(jv, b, atol=1e-7)
+    calls = []
+    none, jv_only = torque_jacobians(lambda q_, v_: calls.append(1) or law(q_, v_), q, v, law(q, v),
+                                     digit_groups(hand.digits, hand.nv), positions=False)
+    assert none is None and len(calls) == len(digit_groups(hand.digits, hand.nv))  # half the evaluations
+    np.testing.assert_array_equal(jv_only, jv)
 
 
 def test_computed_torque_linearises_the_error_dynamics(hand, rng):

@@ -73,6 +73,8 @@ def test_slotine_li_identity(any_hand, rng):
         y = any_hand.slotine_li_regressor(q, v, vr, ar)
         assert rel(y @ pi, expected) <= IDENTITY_TOL
         np.testing.assert_array_equal(any_hand.slotine_li_unchecked(q, v, vr, ar), y)
+        np.testing.assert_allclose(any_hand.tracking_regressor(q, v, vr - v, ar), y, rtol=0,
+                                   atol=1e-13 * np.abs(y).max())
 
 
 def test_mass_matrix_is_symmetric_positive_definite_and_equals_rnea_columns(any_hand, rng):

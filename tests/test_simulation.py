@@ -83,6 +83,19 @@ def test_default_tolerance_meets_the_accuracy_target(hand, plan):
     assert np.degrees(np.abs(fast.q - tight.q)).max() < 0.01
 
 
+def test_velocity_between_steps_follows_the_slow_motion(hand, plan):
+    """After the transient the steps reach 0.1 s; the resampled q_dot between them stays within 0.01 rad/s
+    of a tight run. (With the reference's motion left explicit, or q_dot interpolated with the plant's
+    acceleration at the steps, the stiff mode's residual put 0.06-0.07 rad/s bumps there.)"""
+    law = AdaptiveController(hand, Gains.create(hand.nv, hand.n_parameters))
+    options = replace(SimulateConfig().simulation, duration=4.0)
+    fast = simulate(hand, law, plan, options)
+    tight = simulate(hand, law, plan, replace(options, tolerance=options.tolerance / 100))
+    late = fast.t >= 2.0
+    assert fast.metadata["steps"] < 600  # the steps after the transient are long
+    assert np.abs(fast.v[late] - tight.v[late]).max() < 0.01
+
+
 def test_reference_table_reproduces_the_plan(hand, plan):
     table = ReferenceTable(plan, 0.0, 20.0)
     t = np.random.default_rng(3).uniform(0, 20, 200)

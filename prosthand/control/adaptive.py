@@ -112,7 +112,8 @@ class AdaptiveController(Controller):
             y_, r_ = self._regressor_and_r(q_, v_, qd, qd_dot, qd_ddot)
             return y_ @ state + self._KD * r_
 
-        Tq, Tv = torque_jacobians(torque, q, v, tau, self._groups) if torque_jacobian else (None, None)
+        Tq, Tv = torque_jacobians(torque, q, v, tau, self._groups, positions=torque_jacobian != "velocity") \
+            if torque_jacobian else (None, None)
         gy_t = self._gain(y.T)
         sv = -gy_t
         return tau, gy_t @ r, LinearPart(Tq=Tq, Tv=Tv, Ts=y, Sq=sv * self._Lambda, Sv=sv)

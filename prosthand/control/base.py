@@ -107,7 +107,8 @@ class LinearPart:
     """The stiff, linear part of a law at one state: tau ~ Tq q + Tv v + Ts s,  s_dot ~ Sq q + Sv v.
 
     Attributes:
-        Tq, Tv: (nv, nv), N m/rad and N m s/rad. Ts: (nv, ns). Sq, Sv: (ns, nv).
+        Tq, Tv: (nv, nv), N m/rad and N m s/rad (``None`` when not computed, see
+            ``Controller.linearize``). Ts: (nv, ns). Sq, Sv: (ns, nv).
     """
 
     Tq: np.ndarray | None
@@ -140,18 +141,20 @@ def digit_groups(digits: dict[str, tuple[int, ...]], nv: int) -> list[tuple[np.n
 
 
 def torque_jacobians(torque, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
-                     groups: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
-    """(d tau/d q, d tau/d v), each (nv, nv), by digit-parallel forward differences of ``torque(q, v)``."""
-    jq, jv = np.zeros((q.size, q.size)), np.zeros((q.size, q.size))
-    for cols, mask in groups:
-        eps_q = 1e-7 * np.maximum(1.0, np.abs(q[cols]))
-        eps_v = 1e-7 * np.maximum(1.0, np.abs(v[cols]))
-        dq, dv = np.zeros_like(q), np.zeros_like(v)
-        dq[cols], dv[cols] = eps_q, eps_v
-        step_q, step_v = np.ones_like(q), np.ones_like(v)
-        step_q[cols], step_v[cols] = eps_q, eps_v
-        jq += mask * ((torque(q + dq, v) - tau)[:, None] / step_q[None, :])
-        jv += mask * ((torque(q, v + dv) - tau)[:, None] / step_v[None, :])
+                     groups: list[tuple[np.ndarray, np.ndarray]], *,
+                     positions: bool = True) -> tuple[np.ndarray | None, np.ndarray]:
+    """(d tau/d q, d tau/d v), each (nv, nv), by digit-parallel forward differences of ``torque(q, v)``;
+    d tau/d q is ``None`` (and not computed) when `positions` is false."""
+    jv = np.zeros((q.size, q.size))
+    jq = np.zeros((q.size, q.size)) if positions else None
+    for x, jacobian, shifted in ((v, jv, lambda dx: torque(q, v + dx)), (q, jq, lambda dx: torque(q + dx, v))):
+        if jacobian is None:
+            continue
+        for cols, mask in groups:
+            eps = 1e-7 * np.maximum(1.0, np.abs(x[cols]))
+            dx, step = np.zeros_like(x), np.ones_like(x)
+            dx[cols], step[cols] = eps, eps
+            jacobian += mask * ((shifted(dx) - tau)[:, None] / step[None, :])
     return jq, jv
 
 
@@ -187,24 +190,25 @@ class Controller(ABC):
 
     def linearize(self, q: np.ndarray, v: np.ndarray, qd: np.ndarray, qd_dot: np.ndarray,
                   qd_ddot: np.ndarray, state: np.ndarray, *,
-                  torque_jacobian: bool = True) -> tuple[np.ndarray, np.ndarray, LinearPart]:
+                  torque_jacobian: bool | str = True) -> tuple[np.ndarray, np.ndarray, LinearPart]:
         """:meth:`output` and the law's :class:`LinearPart` at this state.
 
         Default: d tau/d(q, v) by digit-parallel finite differences of :meth:`output` when
         the law declares its digit groups (``self._groups``, see :func:`digit_groups`),
         else the feedback gains; no internal-state coupling. With
         ``torque_jacobian=False`` Tq and Tv are ``None`` (the caller keeps its previous
-        ones: they are the costly part)."""
+        ones: they are the costly part); with ``"velocity"`` only Tq is ``None`` (half the
+        cost: the stiff feedback is in Tv)."""
         tau, s_dot = self.output(q, v, qd, qd_dot, qd_ddot, state)
         Tq = Tv = None
         if torque_jacobian:
             groups = getattr(self, "_groups", None)
             if groups is not None:
                 Tq, Tv = torque_jacobians(lambda q_, v_: self.output(q_, v_, qd, qd_dot, qd_ddot, state)[0],
-                                          q, v, tau, groups)
+                                          q, v, tau, groups, positions=torque_jacobian != "velocity")
             else:
                 Kq, Kv = self.feedback_gains()
-                Tq, Tv = -Kq, -Kv
+                Tq, Tv = (None if torque_jacobian == "velocity" else -Kq), -Kv
         ns = state.size
         return tau, s_dot, LinearPart(Tq, Tv, np.zeros((self.nv, ns)), np.zeros((ns, self.nv)), np.zeros((ns, self.nv)))
 

@@ -269,8 +269,9 @@ class Hand:
         """Y(q, v, v + r, ar), (nv, 10 nv), unchecked: the Slotine-Li regressor from the filtered error
         r = qr_dot - q_dot (rad/s) the adaptive law already has (its hot path: three vector operations)."""
         half_r = 0.5 * r
-        y = pin.computeJointTorqueRegressor(self.model, self._data_sl, q, v + half_r, ar)
-        return y - pin.computeJointTorqueRegressor(self._model_still, self._data_still, q, half_r, self._zero_v)
+        y = pin.computeJointTorqueRegressor(self.model, self._data_sl, q, v + half_r, ar)  # a fresh copy: ours
+        y -= pin.computeJointTorqueRegressor(self._model_still, self._data_still, q, half_r, self._zero_v)
+        return y
 
     def check_parameters(self, pi) -> list[BodyConsistency]:
         """Physical consistency of a (10 nv,) parameter vector, one entry per body (pseudo-inertia test)."""

@@ -75,9 +75,12 @@ class SimulationOptions:
         initial_step, max_step: Step size bounds, s. max_growth: largest step growth factor.
         fixed_step: If set, integrate with this fixed step (s) and no error control
             (for convergence studies and bitwise comparisons; continuous control only).
-        jacobian_every: Steps between refreshes of the law's torque Jacobian (also refreshed
-            after every rejected step). Staler Jacobians cost accuracy in the base-parameter
-            transient that the error estimate does not see (0.009 deg at 10, 0.015 at 20).
+        jacobian_every: Steps between refreshes of the law's torque Jacobian in q_dot, the
+            stiff one (both are also refreshed after every rejected step). Staler ones cost
+            accuracy in the base-parameter transient that the error estimate does not see
+            (0.009 deg at 10, 0.015 at 20).
+        position_jacobian_every: Steps between refreshes of the torque Jacobian in q (on the
+            paper's scenario a Jacobian in q from the first step alone gives the same accuracy).
         reference_spacing: Knot spacing of the tabulated reference, s.
         output_rate: Rate of the uniform time grid the result is resampled on, Hz.
     """
@@ -94,10 +97,11 @@ class SimulationOptions:
     tolerance: float = 7e-5
     velocity_scale: float = 0.003
     initial_step: float = 1e-5
-    max_step: float = 0.05
+    max_step: float = 0.1
     max_growth: float = 2.0
     fixed_step: float | None = None
     jacobian_every: int = 5
+    position_jacobian_every: int = 20
     reference_spacing: float = 0.02
     output_rate: float = 500.0
 
@@ -112,10 +116,10 @@ class SimulationOptions:
                               self.control)
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
             raise ConfigError("simulation.seed", f"expected an integer >= 0, got {self.seed!r}", self.seed)
-        every = self.jacobian_every
-        if isinstance(every, bool) or not isinstance(every, int) or every < 1:
-            raise ConfigError("simulation.jacobian_every", f"expected an integer >= 1, got {self.jacobian_every!r}",
-                              self.jacobian_every)
+        for key in ("jacobian_every", "position_jacobian_every"):
+            every = getattr(self, key)
+            if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+                raise ConfigError(f"simulation.{key}", f"expected an integer >= 1, got {every!r}", every)
         step = self.fixed_step
         if step is not None and (isinstance(step, bool) or not isinstance(step, (int, float))
                                  or not 0 < step <= self.duration):
@@ -159,30 +163,31 @@ class _Log:
         self.rows: list[tuple] = []
         self.metadata: dict = {}
 
-    def add(self, t, q, v, tau, state, accel=None) -> None:
-        self.rows.append((t, q, v, tau, state, accel))
+    def add(self, t, q, v, tau, state) -> None:
+        self.rows.append((t, q, v, tau, state))
 
     def arrays(self) -> dict[str, np.ndarray]:
         if not self.rows:
             return {"t": np.zeros(0), **{k: np.zeros((0, self.nv)) for k in ("q", "v", "tau")},
                     "state": np.zeros((0, self.ns))}
         cols = list(zip(*self.rows))
-        out = {"t": np.array(cols[0]), "q": np.array(cols[1]), "v": np.array(cols[2]), "tau": np.array(cols[3]),
-               "state": np.array(cols[4]).reshape(len(self.rows), self.ns)}
-        if cols[5][0] is not None:
-            out["accel"] = np.array(cols[5])
-        return out
+        return {"t": np.array(cols[0]), "q": np.array(cols[1]), "v": np.array(cols[2]), "tau": np.array(cols[3]),
+                "state": np.array(cols[4]).reshape(len(self.rows), self.ns)}
 
 
 def resample(arrays: dict[str, np.ndarray], rate: float) -> dict[str, np.ndarray]:
     """Histories at non-uniform steps -> a uniform grid at `rate` Hz (the last step's time included).
 
-    q is interpolated by cubic Hermite with q_dot, q_dot by cubic Hermite with the
-    plant's acceleration (both third-order accurate), torque and state linearly.
+    q is interpolated by cubic Hermite with q_dot (third-order accurate), q_dot by cubic
+    Hermite with its own second-order differences over the steps (``np.gradient``), torque
+    and state linearly. Not with the plant's acceleration at the steps: the stiff loop's
+    fast mode makes it the derivative of a state a hair off the slow manifold (measured:
+    about 10 rad/s^2 away from the plan's acceleration after the transient, where a tight
+    run has 1), which would put bumps of ~0.05 rad/s into q_dot between the steps.
     """
     t = arrays["t"]
-    if t.size < 2 or "accel" not in arrays:
-        return {k: val for k, val in arrays.items() if k != "accel"}
+    if t.size < 2:
+        return dict(arrays)
     n = int(math.floor((t[-1] - t[0]) * rate + 1e-9))
     grid = t[0] + np.arange(n + 1) / rate
     if grid[-1] < t[-1] - 1e-12:
@@ -201,7 +206,8 @@ def resample(arrays: dict[str, np.ndarray], rate: float) -> dict[str, np.ndarray
         out += x[i]
         return out
 
-    return {"t": grid, "q": hermite(arrays["q"], arrays["v"]), "v": hermite(arrays["v"], arrays["accel"]),
+    dv = np.gradient(arrays["v"], t, axis=0, edge_order=2 if t.size > 2 else 1)
+    return {"t": grid, "q": hermite(arrays["q"], arrays["v"]), "v": hermite(arrays["v"], dv),
             "tau": linear(arrays["tau"]), "state": linear(arrays["state"])}
 
 
@@ -306,7 +312,8 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
     s = controller.initial_state()
     log = _Log(nv, s.size)
     fixed = options.fixed_step
-    t, h, steps, rejected, jac_age = t0, fixed or options.initial_step, 0, 0, options.jacobian_every
+    t, h, steps, rejected = t0, fixed or options.initial_step, 0, 0
+    jac_age, pos_age = options.jacobian_every, options.position_jacobian_every  # steps since Tv, Tq
     next_report, lower = 0.01, np.tril_indices(nv, -1)
     n_q = n_v = 0.0
     while True:
@@ -317,16 +324,19 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
             cell_end = t0 + (cell + 1) * period
         ref1 = ref(t)
         qm, vm = (q + n_q, v + n_v) if noisy else (q, v)  # what the controller measures
-        tau, s_dot1, lin = controller.linearize(qm, vm, *ref1, s,
-                                                torque_jacobian=jac_age >= options.jacobian_every)
+        tau, s_dot1, lin = controller.linearize(
+            qm, vm, *ref1, s, torque_jacobian=True if pos_age >= options.position_jacobian_every else
+            "velocity" if jac_age >= options.jacobian_every else False)
+        if lin.Tv is not None:
+            Tv, jac_age = lin.Tv, 0
         if lin.Tq is not None:
-            Tq, Tv, jac_age = lin.Tq, lin.Tv, 0
+            Tq, pos_age = lin.Tq, 0
         a1, applied = plant_accel(t, q, v, tau)
         if not math.isfinite(tau @ tau + a1 @ a1):  # cheap test first; the details only on a fault
             fault = _check_law(tau, a1, t, names)
             if fault is not None:
                 return log, steps, fault
-        log.add(t, q, v, applied, s, a1)
+        log.add(t, q, v, applied, s)
         if t >= t_end - 1e-12:
             break
         m_inv = pin.computeMinverse(model, data, q)  # upper triangle only
@@ -336,7 +346,7 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
             # a saturated joint's torque no longer depends on the state: neither may its linear part
             keep = (~saturated).astype(float)[:, None]
             Tq, Tv, Ts = Tq * keep, Tv * keep, Ts * keep
-            jac_age = options.jacobian_every  # fresh Jacobians once the saturation ends
+            jac_age, pos_age = options.jacobian_every, options.position_jacobian_every  # fresh once it ends
         Bq, Bv, Bs, Sq, Sv = m_inv @ Tq, m_inv @ Tv, m_inv @ Ts, lin.Sq, lin.Sv
         # The implicit part is the law's linearisation about this step's start (t, q, v, s) in the
         # tracking-error coordinates: f_I = J (x - x_n - (x_d(t') - x_d(t))), the feedback moving with
@@ -401,15 +411,15 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
                 worst = names[int(np.argmax(np.abs(dv_err)))]
                 return log, steps, (f"step size underflow at t = {t:.6g} s, worst at joint '{worst}' (the "
                                     "closed loop is not integrable at this tolerance)", t, worst)
-            if jac_age > 0:  # a stale torque Jacobian may be the cause: refresh it for the retry
-                _, _, fresh = controller.linearize(qm, vm, *ref1, s, torque_jacobian=True)
-                Tq, Tv, jac_age = fresh.Tq, fresh.Tv, 0
+            if jac_age > 0:  # a stale (stiff) Jacobian in q_dot may be the cause: refresh it for the retry
+                Tv, jac_age = controller.linearize(qm, vm, *ref1, s, torque_jacobian="velocity")[2].Tv, 0
                 if keep is not None:
-                    Tq, Tv = Tq * keep, Tv * keep
-                Bq, Bv = m_inv @ Tq, m_inv @ Tv
+                    Tv = Tv * keep
+                Bv = m_inv @ Tv
         t, q, v, s = t + h, q + dq3, v3, s + ds3
         steps += 1
         jac_age += 1
+        pos_age += 1
         h = fixed or min(h * factor, options.max_step)
         if not (v @ v < max_speed2 and math.isfinite(q @ q)):  # sufficient for max|v| < max_speed
             fault = _check(q, v, t, names, options.max_speed)
