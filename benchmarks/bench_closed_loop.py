@@ -254,14 +254,14 @@ def controller_steps(hand: Hand, budget: dict) -> list[dict]:
         regressor = measure(lambda: law.dynamics.slotine_li_unchecked(q, v, qr_dot, qr_ddot), **budget)
         entry = {"params": params, "us_median": step.median_s * 1e6, "us_iqr": step.iqr_s * 1e6,
                  "regressor_us": regressor.median_s * 1e6, "bare_pinocchio_regressor_us": None}
-        if params == "standard":
-            up, down = pin.Model(hand.model), pin.Model(hand.model)
-            up.gravity = pin.Motion(0.5 * hand.gravity_vector, np.zeros(3))
-            down.gravity = pin.Motion(-0.5 * hand.gravity_vector, np.zeros(3))
-            d_up, d_down = up.createData(), down.createData()
-            vp, vm, ah = 0.5 * (v + qr_dot), 0.5 * (v - qr_dot), 0.5 * qr_ddot
+        if params == "standard":  # the two calls of Hand.tracking_regressor: with gravity, and without
+            still = pin.Model(hand.model)
+            still.gravity = pin.Motion.Zero()
+            d_full, d_still = hand.model.createData(), still.createData()
+            vp, vm, zero = 0.5 * (v + qr_dot), 0.5 * (qr_dot - v), np.zeros(hand.nv)
             reg = pin.computeJointTorqueRegressor
-            bare = measure(lambda: (reg(up, d_up, q, vp, ah), reg(down, d_down, q, vm, ah)), **budget)
+            bare = measure(lambda: (reg(hand.model, d_full, q, vp, qr_ddot), reg(still, d_still, q, vm, zero)),
+                           **budget)
             entry["bare_pinocchio_regressor_us"] = bare.median_s * 1e6
         out.append(entry)
     return out

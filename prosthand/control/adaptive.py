@@ -84,7 +84,10 @@ class AdaptiveController(Controller):
         return self._regressor(q, v, r, qd_ddot + lam * e_dot), r
 
     def output(self, q, v, qd, qd_dot, qd_ddot, state):
-        y, r = self._regressor_and_r(q, v, qd, qd_dot, qd_ddot)
+        lam = self._Lambda  # _regressor_and_r() inlined: one Python call less on the hot path
+        e_dot = qd_dot - v
+        r = e_dot + lam * (qd - q)
+        y = self._regressor(q, v, r, qd_ddot + lam * e_dot)
         return y @ state + self._KD * r, self._Gamma_inv * (r @ y) if self._diagonal_gain else self._gain(r @ y)
 
     def _gain(self, x: np.ndarray) -> np.ndarray:

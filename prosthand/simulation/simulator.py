@@ -348,6 +348,7 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
             Tq, Tv, Ts = Tq * keep, Tv * keep, Ts * keep
             jac_age, pos_age = options.jacobian_every, options.position_jacobian_every  # fresh once it ends
         Bq, Bv, Bs, Sq, Sv = m_inv @ Tq, m_inv @ Tv, m_inv @ Ts, lin.Sq, lin.Sv
+        BSq, BSv = Bs @ Sq, Bs @ Sv  # the state's coupling folded into (nv, nv) matrices once per step
         # The implicit part is the law's linearisation about this step's start (t, q, v, s) in the
         # tracking-error coordinates: f_I = J (x - x_n - (x_d(t') - x_d(t))), the feedback moving with
         # the reference x_d = (qd, qd_dot), i.e. f_I = J (x - x_n) + F (t' - t) with F = -J x_d'. Left
@@ -357,25 +358,28 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
         # on deviations only, so the large, balanced feedback terms never pass through the frozen
         # M^-1, and at the step's start f_E is the whole right-hand side.
         fe1, se1 = a1, s_dot1
+        Bs_se1 = Bs @ se1
         last_bad = None
         while True:  # attempt a step of size h (retried smaller on rejection)
             h = min(h, t_end - t, cell_end - t) if noisy else min(h, t_end - t)
             hg = h * g
-            Fv, Fs = -(Bq @ ref1[1] + Bv @ ref1[2]), -(Sq @ ref1[1] + Sv @ ref1[2])  # (Bq, Bv may be fresh)
-            solve = np.linalg.inv(eye - hg * (Bv + hg * Bq + hg * (Bs @ (Sv + hg * Sq))))
+            Fv, Fs = -(Bq @ ref1[1] + Bv @ ref1[2]), -(Sq @ ref1[1] + Sv @ ref1[2])  # (Bv may be fresh)
+            K = Bq + hg * BSq  # with s eliminated: dv = solve (dv* + hg (K dq0 + Bs ds* + c G))
+            G = Fv + hg * (Bs @ Fs)
+            solve = np.linalg.inv(eye - hg * (Bv + hg * (BSv + K)))
 
-            def implicit(dq_star, dv_star, ds_star, elapsed):
-                """The stage x_i = x_n + d_star + hg f_I(x_i, t + elapsed), given d_star = x_star - x_n:
-                its deviations (dq, dv, ds) from the step's start and the implicit rates of v and s."""
+            def implicit(dq_star, dv_star, ds_star, Bs_ds_star, elapsed):
+                """The stage x_i = x_n + d_star + hg f_I(x_i, t + elapsed), given d_star = x_star - x_n
+                (and Bs ds_star): its deviations (dq, dv, ds) from the step's start and the implicit
+                rates of v and s."""
                 dq0 = dq_star + hg * v
-                dv0_t, ds0_t = dv_star + (hg * elapsed) * Fv, ds_star + (hg * elapsed) * Fs
-                dv = solve @ (dv0_t + hg * (Bq @ dq0 + Bs @ (ds0_t + hg * (Sq @ dq0))))
+                dv = solve @ (dv_star + hg * (K @ dq0 + Bs_ds_star + elapsed * G))
                 dq = dq0 + hg * dv
                 si = Sq @ dq + Sv @ dv + elapsed * Fs
                 return dq, dv, ds_star + hg * si, (dv - dv_star) / hg, si
 
             # Stage 2 (time t + g h)
-            dq2, dv2, ds2, fi2, si2 = implicit(0.0, hg * fe1, hg * se1, hg)
+            dq2, dv2, ds2, fi2, si2 = implicit(0.0, hg * fe1, hg * se1, hg * Bs_se1, hg)
             q2, v2, s2 = q + dq2, v + dv2, s + ds2
             tau2, s_dot2 = controller.output(*((q2 + n_q, v2 + n_v) if noisy else (q2, v2)), *ref(t + hg), s2)
             if not math.isfinite(tau2 @ tau2) and not np.isfinite(tau2).all():  # for the report if the steps
@@ -384,8 +388,8 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
             fe2, se2 = a2 - fi2, s_dot2 - si2  # f_E = f - f_I at stage 2
             # Stage 3 (time t + h): the step's result
             c1, c2, c3 = h * d, h * (1.0 - d), h * (1.0 - g)
-            dq3, dv3, ds3, fi3, si3 = implicit(c3 * v2, c1 * fe1 + c2 * fe2 + c3 * fi2,
-                                               c1 * se1 + c2 * se2 + c3 * si2, h)
+            ds_star = c1 * se1 + c2 * se2 + c3 * si2
+            dq3, dv3, ds3, fi3, si3 = implicit(c3 * v2, c1 * fe1 + c2 * fe2 + c3 * fi2, ds_star, Bs @ ds_star, h)
             v3 = v + dv3
             # Embedded IMEX Euler (explicit at t, implicit at t + h): an O(h^2) local error estimate.
             # The velocity part is filtered twice through the stage solve (Shampine's device, as
