@@ -39,6 +39,7 @@ default). Every key, with its default::
     dt = 1e-3                      # s, largest plant substep of sampled control
     tolerance = 7e-5               # local error tolerance of the adaptive step (see SimulationOptions)
     velocity_scale = 0.003         # s: the velocity tolerance is tolerance / velocity_scale
+    velocity_rtol = 3e-3           # ... plus velocity_rtol times the joint speed
     seed = 0
 """
 

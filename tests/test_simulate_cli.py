@@ -155,6 +155,7 @@ def test_config_round_trips_through_its_dict():
     ('[simulation]\nq0 = [0.0, 1.0]', "simulation.q0"),
     ('[simulation]\njacobian_every = true', "simulation.jacobian_every"),
     ('[simulation]\nposition_jacobian_every = 0', "simulation.position_jacobian_every"),
+    ('[simulation]\nvelocity_rtol = -1e-3', "simulation.velocity_rtol"),
     ('[simulation]\nmax_growth = 0.5', "simulation.max_growth"),
     ('[simulation]\ncontrol = "sampled"\nrate = 30.0\nduration = 0.05', "simulation.duration"),
     ('[plant.disturbance]\nbias = "x"', "plant.disturbance.bias"),

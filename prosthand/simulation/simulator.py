@@ -72,13 +72,17 @@ class SimulationOptions:
             converged run with standard parameters, 0.0073 deg with base parameters, 0.0048 deg
             under computed torque (``benchmarks/bench_closed_loop.py`` measures it).
         velocity_scale: See `tolerance`, s.
+        velocity_rtol: Relative part of the velocity tolerance: joint k's velocity error is
+            measured against tolerance / velocity_scale + velocity_rtol |q_dot_k| (the initial
+            transient's tens of rad/s; 8 % fewer steps on the paper's scenario at 3e-3, and the
+            same base-parameter deviation). 0 for absolute tolerances only.
         initial_step, max_step: Step size bounds, s. max_growth: largest step growth factor.
         fixed_step: If set, integrate with this fixed step (s) and no error control
             (for convergence studies and bitwise comparisons; continuous control only).
         jacobian_every: Steps between refreshes of the law's torque Jacobian in q_dot, the
             stiff one (both are also refreshed after every rejected step). Staler ones cost
             accuracy in the base-parameter transient that the error estimate does not see
-            (0.009 deg at 10, 0.015 at 20).
+            (0.009 deg at 10, 0.012 at 20).
         position_jacobian_every: Steps between refreshes of the torque Jacobian in q (on the
             paper's scenario a Jacobian in q from the first step alone gives the same accuracy).
         reference_spacing: Knot spacing of the tabulated reference, s.
@@ -96,6 +100,7 @@ class SimulationOptions:
     max_speed: float = 1e4
     tolerance: float = 7e-5
     velocity_scale: float = 0.003
+    velocity_rtol: float = 3e-3
     initial_step: float = 1e-5
     max_step: float = 0.1
     max_growth: float = 2.0
@@ -111,6 +116,9 @@ class SimulationOptions:
             value = getattr(self, key)
             if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"simulation.{key}", f"expected a positive number, got {value!r}", value)
+        rtol = self.velocity_rtol
+        if isinstance(rtol, bool) or not (isinstance(rtol, (int, float)) and math.isfinite(rtol) and rtol >= 0):
+            raise ConfigError("simulation.velocity_rtol", f"expected a number >= 0, got {rtol!r}", rtol)
         if self.control not in ("continuous", "sampled"):
             raise ConfigError("simulation.control", f"expected 'continuous' or 'sampled', got {self.control!r}",
                               self.control)
@@ -302,6 +310,7 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
         noise_q = plant.noise_q * rng.standard_normal((cells, nv))
         noise_v = plant.noise_v * rng.standard_normal((cells, nv))
     atol_q, atol_v = options.tolerance, options.tolerance / options.velocity_scale
+    rtol_v = options.velocity_rtol
     max_speed2 = options.max_speed ** 2
 
     def plant_accel(t, q, v, tau):
@@ -400,7 +409,8 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
             dv_err = dv3 - h * (fe1 + fi3)
             ds_err = ds3 - h * (se1 + si3)
             err = max(np.abs(dq3 - h * v3).max() / atol_q,
-                      np.abs(solve @ (solve @ (dv_err + h * (Bs @ ds_err)))).max() / atol_v)
+                      (np.abs(solve @ (solve @ (dv_err + h * (Bs @ ds_err))))
+                       / (atol_v + rtol_v * np.maximum(np.abs(v), np.abs(v3)))).max())
             if not err < 1e10:  # NaN included
                 err = 1e10
             factor = min(options.max_growth, max(0.2, 0.9 / math.sqrt(max(err, 1e-10))))
