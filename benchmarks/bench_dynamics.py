@@ -19,8 +19,8 @@ Backends (``backend`` in the JSON):
 * ``pinocchio-loop``: the bare ``pin`` calls (``crba`` (upper triangle, as
   Pinocchio gives it), ``computeCoriolisMatrix``, ``nonLinearEffects`` on a
   zero-gravity copy of the model for c, ``computeGeneralizedGravity``, ``rnea``,
-  ``aba``, and two ``computeJointTorqueRegressor`` calls on copies with gravity
-  +-g/2 for the Slotine-Li regressor) in a Python loop over the batch, results
+  ``aba``, and two ``computeJointTorqueRegressor`` calls for the Slotine-Li regressor,
+  one with gravity and one on a gravity-free copy) in a Python loop over the batch, results
   stored in a preallocated array: the fastest loop a user writes.
 * ``pinocchio-parallel-1t`` / ``-2t``: ``pin.rneaInParallel`` and
   ``pin.abaInParallel`` with a ``pin.ModelPool`` on 1 and 2 threads. Pinocchio has
@@ -170,16 +170,15 @@ def _pin_loop(model: pin.Model, quantity: str, s: States) -> Callable[[], np.nda
     q, v, a, tau, vr, ar = s.q, s.v, s.a, s.tau, s.vr, s.ar
     n_states, nv = q.shape
     if quantity == "Y_SL":
-        up, down = _model_with_gravity(model, 0.5), _model_with_gravity(model, -0.5)
-        d_up, d_down = up.createData(), down.createData()
+        still = _model_with_gravity(model, 0.0)  # Y(q, (v + vr)/2, ar; g) - Y(q, (vr - v)/2, 0; 0)
+        d_still = still.createData()
         out = np.empty((n_states, nv, 10 * nv))
-        reg = pin.computeJointTorqueRegressor
+        reg, zero = pin.computeJointTorqueRegressor, np.zeros(nv)
 
         def evaluate():
             for i in range(n_states):
-                half = 0.5 * ar[i]
-                out[i] = (reg(up, d_up, q[i], 0.5 * (v[i] + vr[i]), half)
-                          - reg(down, d_down, q[i], 0.5 * (v[i] - vr[i]), -half))
+                half_r = 0.5 * (vr[i] - v[i])
+                out[i] = reg(model, data, q[i], v[i] + half_r, ar[i]) - reg(still, d_still, q[i], half_r, zero)
             return out
         return evaluate
     if quantity == "c":  # c = C v alone: RNEA's nonlinear effects without gravity
