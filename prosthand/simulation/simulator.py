@@ -68,13 +68,13 @@ class SimulationOptions:
         tolerance: Local error tolerance of the adaptive step (continuous control), on
             the embedded IMEX Euler estimate: `tolerance` rad on q and
             `tolerance / velocity_scale` rad/s on q_dot (filtered through the stage solve),
-            per step. The defaults keep the paper's 20 s scenario within 0.0011 deg of a
-            converged run with standard parameters, 0.0073 deg with base parameters, 0.0048 deg
+            per step. The defaults keep the paper's 20 s scenario within 0.0024 deg of a
+            converged run with standard parameters, 0.0072 deg with base parameters, 0.0054 deg
             under computed torque (``benchmarks/bench_closed_loop.py`` measures it).
         velocity_scale: See `tolerance`, s.
         velocity_rtol: Relative part of the velocity tolerance: joint k's velocity error is
             measured against tolerance / velocity_scale + velocity_rtol |q_dot_k| (the initial
-            transient's tens of rad/s; 8 % fewer steps on the paper's scenario at 3e-3, and the
+            transient's tens of rad/s; 7-9 % fewer steps on the paper's scenario at 3e-3, and the
             same base-parameter deviation). 0 for absolute tolerances only.
         initial_step, max_step: Step size bounds, s. max_growth: largest step growth factor.
         fixed_step: If set, integrate with this fixed step (s) and no error control
