@@ -40,7 +40,18 @@ default). Every key, with its default::
     tolerance = 7e-5               # local error tolerance of the adaptive step (see SimulationOptions)
     velocity_scale = 0.003         # s: the velocity tolerance is tolerance / velocity_scale
     velocity_rtol = 3e-3           # ... plus velocity_rtol times the joint speed
+    initial_step = 1e-5            # s
+    max_step = 0.1                 # s
+    max_growth = 2.0               # largest step growth factor
+    jacobian_every = 5             # steps between refreshes of the law's Jacobian in q_dot
+    position_jacobian_every = 20   # ... and in q
+    reference_spacing = 0.02       # s, knots of the tabulated reference
+    output_rate = 500.0            # Hz, the uniform grid of the results
+    noise_rate = 1000.0            # Hz, the grid the measurement noise is drawn on
+    max_speed = 1e4                # rad/s: faster is a blow-up
     seed = 0
+    # q0 = [...], v0 = [...]       # initial state, one per joint (default zeros)
+    # fixed_step = 1e-4            # s: fixed steps, no error control (default: adaptive)
 """
 
 from __future__ import annotations

@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
+from prosthand.config import SimulateConfig
 from prosthand.control import (AdaptiveController, ComputedTorqueController, Gains, PDController, digit_groups,
                                torque_jacobians, tracking_errors)
 from prosthand.dynamics import ClosedFormHand
 from prosthand.errors import ConfigError, InputError
+from prosthand.planning import paper_plan
+from prosthand.simulation import simulate
 
 
 def _state(hand, rng):
@@ -129,3 +134,23 @@ def test_checked_call_names_the_argument(hand):
     z = np.zeros(hand.nv)
     with pytest.raises(InputError, match="qd_dot"):
         law(z, z, z, np.zeros(3), z)
+
+
+def test_a_law_written_for_a_boolean_jacobian_flag_still_runs(hand):
+    """A subclass that only computes Jacobians for torque_jacobian is True gets asked for both; one that never
+    gives Tv is refused with a ConfigError naming it (not a numpy error mid-run)."""
+    class Strict(AdaptiveController):
+        def linearize(self, *args, torque_jacobian=True):
+            return super().linearize(*args, torque_jacobian=torque_jacobian is True)
+
+    class NoJacobian(AdaptiveController):
+        def linearize(self, *args, torque_jacobian=True):
+            return super().linearize(*args, torque_jacobian=False)
+
+    gains = Gains.create(hand.nv, hand.n_parameters)
+    plan, options = paper_plan(hand), replace(SimulateConfig().simulation, duration=0.3)
+    want = simulate(hand, AdaptiveController(hand, gains), plan, options)
+    got = simulate(hand, Strict(hand, gains), plan, options)
+    assert np.degrees(np.abs(got.q - want.q)).max() < 1e-3
+    with pytest.raises(ConfigError, match="NoJacobian.linearize"):
+        simulate(hand, NoJacobian(hand, gains), plan, options)

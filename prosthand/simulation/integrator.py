@@ -12,9 +12,9 @@ How: each controller returns its torque and state derivative with their linear
 part (``Controller.linearize``): tau ~ Tq q + Tv v + Ts s, s_dot ~ Sq q + Sv v
 (for the adaptive law, Tq and Tv by digit-parallel finite differences, Ts = Y,
 Sq, Sv = -Gamma^-1 Y^T (Lambda, 1)). With M_n = M(q_n)^-1 frozen over a step,
-d = x - x_n the deviation from the step's start and dd = d - (x_d(t) - x_d(t_n))
-the deviation in tracking-error coordinates (x_d = (qd, qd_dot), the reference),
-split
+d = x - x_n the deviation from the step's start and dd = d - x_d'(t_n) (t - t_n)
+the deviation in tracking-error coordinates, to first order (x_d = (qd, qd_dot),
+the reference), split
 
     f_I(x, t) = [ v ;  M_n^-1 (Tq ddq + Tv ddv + Ts ds) ;  Sq ddq + Sv ddv ]   (implicit, affine)
     f_E(x, t) = f(x, t) - f_I(x, t)                                          (explicit: what remains)

@@ -74,13 +74,14 @@ class SimulationOptions:
         velocity_scale: See `tolerance`, s.
         velocity_rtol: Relative part of the velocity tolerance: joint k's velocity error is
             measured against tolerance / velocity_scale + velocity_rtol |q_dot_k| (the initial
-            transient's tens of rad/s; 7-9 % fewer steps on the paper's scenario at 3e-3, and the
-            same base-parameter deviation). 0 for absolute tolerances only.
+            transient's tens of rad/s; 7-9 % fewer steps on the paper's scenario at 3e-3, the
+            same base-parameter deviation, 0.0024 instead of 0.0014 deg with standard
+            parameters). 0 for absolute tolerances only.
         initial_step, max_step: Step size bounds, s. max_growth: largest step growth factor.
         fixed_step: If set, integrate with this fixed step (s) and no error control
             (for convergence studies and bitwise comparisons; continuous control only).
         jacobian_every: Steps between refreshes of the law's torque Jacobian in q_dot, the
-            stiff one (both are also refreshed after every rejected step). Staler ones cost
+            stiff one (it is also refreshed after every rejected step). Staler ones cost
             accuracy in the base-parameter transient that the error estimate does not see
             (0.009 deg at 10, 0.012 at 20).
         position_jacobian_every: Steps between refreshes of the torque Jacobian in q (on the
@@ -191,7 +192,7 @@ def resample(arrays: dict[str, np.ndarray], rate: float) -> dict[str, np.ndarray
     and state linearly. Not with the plant's acceleration at the steps: the stiff loop's
     fast mode makes it the derivative of a state a hair off the slow manifold (measured:
     about 10 rad/s^2 away from the plan's acceleration after the transient, where a tight
-    run has 1), which would put bumps of ~0.05 rad/s into q_dot between the steps.
+    run has 1), which would put bumps of ~0.06 rad/s into q_dot between the steps.
     """
     t = arrays["t"]
     if t.size < 2:
@@ -318,6 +319,16 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
             tau = np.clip(tau, -limit, limit)
         return pin.aba(model, data, q, v, tau if dist is None else tau + dist(np.array([t]))[0]), tau
 
+    def linearize(mode):
+        """controller.linearize at this step's start (qm, vm, ref1, s), asking for `mode`'s Jacobians."""
+        out = controller.linearize(qm, vm, *ref1, s, torque_jacobian=mode)
+        if mode and out[2].Tv is None:  # a law written for a boolean torque_jacobian: ask for both
+            out = controller.linearize(qm, vm, *ref1, s, torque_jacobian=True)
+            if out[2].Tv is None:
+                raise ConfigError("controller", f"{type(controller).__name__}.linearize(torque_jacobian=True) "
+                                  "returned no Tv (expected the (nv, nv) torque Jacobian in q_dot)")
+        return out
+
     s = controller.initial_state()
     log = _Log(nv, s.size)
     fixed = options.fixed_step
@@ -333,9 +344,8 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
             cell_end = t0 + (cell + 1) * period
         ref1 = ref(t)
         qm, vm = (q + n_q, v + n_v) if noisy else (q, v)  # what the controller measures
-        tau, s_dot1, lin = controller.linearize(
-            qm, vm, *ref1, s, torque_jacobian=True if pos_age >= options.position_jacobian_every else
-            "velocity" if jac_age >= options.jacobian_every else False)
+        tau, s_dot1, lin = linearize(True if pos_age >= options.position_jacobian_every else
+                                     "velocity" if jac_age >= options.jacobian_every else False)
         if lin.Tv is not None:
             Tv, jac_age = lin.Tv, 0
         if lin.Tq is not None:
@@ -360,7 +370,8 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
         BSq, BSv = Bs @ Sq, Bs @ Sv  # the state's coupling folded into (nv, nv) matrices once per step
         # The implicit part is the law's linearisation about this step's start (t, q, v, s) in the
         # tracking-error coordinates: f_I = J (x - x_n - (x_d(t') - x_d(t))), the feedback moving with
-        # the reference x_d = (qd, qd_dot), i.e. f_I = J (x - x_n) + F (t' - t) with F = -J x_d'. Left
+        # the reference x_d = (qd, qd_dot), to first order f_I = J (x - x_n) + F (t' - t) with
+        # F = -J x_d'(t) (any F keeps the split f_E + f_I = f exact). Left
         # explicit, the reference's motion is a stiff forcing that lags the stages: the state sat off
         # the slow manifold by O(h) (a plant acceleration of tens of rad/s^2 where the motion has ~1),
         # which bounded the step (half the steps, the same deviation from converged runs). f_I acts
@@ -404,8 +415,9 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
             # The velocity part is filtered twice through the stage solve (Shampine's device, as
             # RADAU5 does after a rejection): its stiff components, which the L-stable implicit part
             # damps (the fast modes, |lambda| ~ 1e4 1/s), do not shrink the step. Measured on the
-            # paper's scenario with base parameters: half the deviation from a converged run of one
-            # filter, with 3 % fewer steps. The estimate's error enters as the velocity change it causes.
+            # paper's scenario: 1-2 % fewer steps than one filter at the same deviation from converged
+            # runs (with the reference's motion left explicit it had halved the base-parameter
+            # deviation). The estimate's error enters as the velocity change it causes.
             dv_err = dv3 - h * (fe1 + fi3)
             ds_err = ds3 - h * (se1 + si3)
             err = max(np.abs(dq3 - h * v3).max() / atol_q,
@@ -426,7 +438,7 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
                 return log, steps, (f"step size underflow at t = {t:.6g} s, worst at joint '{worst}' (the "
                                     "closed loop is not integrable at this tolerance)", t, worst)
             if jac_age > 0:  # a stale (stiff) Jacobian in q_dot may be the cause: refresh it for the retry
-                Tv, jac_age = controller.linearize(qm, vm, *ref1, s, torque_jacobian="velocity")[2].Tv, 0
+                Tv, jac_age = linearize("velocity")[2].Tv, 0
                 if keep is not None:
                     Tv = Tv * keep
                 Bv = m_inv @ Tv
