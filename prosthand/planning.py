@@ -312,10 +312,11 @@ class LimitViolation:
     Attributes:
         joint: The joint's name.
         bound: ``"lower"`` or ``"upper"``.
-        limit: The violated limit, rad.
+        limit: The violated limit, rad (m for a prismatic joint).
         t_start, t_end: The interval, s (refined to 1e-9 s where it starts or ends inside the plan).
-        worst_excess: Largest distance beyond the limit on the sampled times, rad (> 0).
+        worst_excess: Largest distance beyond the limit on the sampled times, rad or m (> 0).
         worst_time: When it occurs, s.
+        prismatic: The joint is prismatic (printed in mm instead of degrees).
     """
 
     joint: str
@@ -325,10 +326,12 @@ class LimitViolation:
     t_end: float
     worst_excess: float
     worst_time: float
+    prismatic: bool = False
 
     def __str__(self) -> str:
-        return (f"{self.joint}: beyond its {self.bound} limit {math.degrees(self.limit):.2f} deg from "
-                f"{self.t_start:.3f} s to {self.t_end:.3f} s, by up to {math.degrees(self.worst_excess):.2f} deg "
+        scale, unit = (1e3, "mm") if self.prismatic else (180.0 / math.pi, "deg")
+        return (f"{self.joint}: beyond its {self.bound} limit {self.limit * scale:.2f} {unit} from "
+                f"{self.t_start:.3f} s to {self.t_end:.3f} s, by up to {self.worst_excess * scale:.2f} {unit} "
                 f"(at {self.worst_time:.3f} s)")
 
 
@@ -373,11 +376,12 @@ class JointPlan(abc.ABC):
         for k, name in enumerate(self.joint_names):
             for bound, excess in (("lower", lower[k] - q[:, k]), ("upper", q[:, k] - upper[k])):
                 limit = float(lower[k] if bound == "lower" else upper[k])
-                out += self._intervals(name, k, bound, limit, times, excess)
+                out += self._intervals(name, k, bound, limit, times, excess,
+                                       hand.joint_types[cols[k]] == "prismatic")
         return sorted(out, key=lambda v: (v.t_start, v.joint))
 
     def _intervals(self, name: str, col: int, bound: str, limit: float, times: np.ndarray,
-                   excess: np.ndarray) -> list[LimitViolation]:
+                   excess: np.ndarray, prismatic: bool) -> list[LimitViolation]:
         outside = excess > _LIMIT_TOL
         if not outside.any():
             return []
@@ -394,7 +398,7 @@ class JointPlan(abc.ABC):
             t_end = times[-1] if end == len(times) - 1 else _bisect(beyond, times[end + 1], times[end])
             worst = start + int(np.argmax(excess[start:end + 1]))
             found.append(LimitViolation(name, bound, limit, float(t_start), float(t_end), float(excess[worst]),
-                                        float(times[worst])))
+                                        float(times[worst]), prismatic))
         return found
 
 

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+import prosthand
 from prosthand import ConfigError, InputError, WorkspaceError
 from prosthand import kinematics as kin
 from prosthand.crosscheck import finite_difference_rates
@@ -133,6 +134,21 @@ def test_joint_cubic_plan_on_any_urdf(allegro):
     assert report[0].worst_excess == pytest.approx(0.1, rel=1e-12) and report[0].t_end == 2.0
     with pytest.raises(InputError, match="q0"):
         JointCubicPlan(allegro.joint_names, q0[:3], qf, 0.0, 2.0)
+
+
+def test_limit_report_of_a_prismatic_joint_is_in_millimetres(tmp_path):
+    """A slider driven 5 mm past its 20 mm limit: reported in metres, printed in mm (not degrees)."""
+    (tmp_path / "slider.urdf").write_text(
+        '<?xml version="1.0"?><robot name="slider"><link name="base"/>'
+        '<link name="carriage"><inertial><mass value="0.1"/>'
+        '<inertia ixx="1e-5" iyy="1e-5" izz="1e-5" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+        '<joint name="slide" type="prismatic"><parent link="base"/><child link="carriage"/>'
+        '<axis xyz="1 0 0"/><limit lower="0" upper="0.02" effort="1" velocity="1"/></joint></robot>')
+    hand = prosthand.load_hand(tmp_path / "slider.urdf")
+    report = JointCubicPlan(hand.joint_names, [0.0], [0.025], 0.0, 1.0).limit_report(hand)
+    assert len(report) == 1 and report[0].prismatic and report[0].bound == "upper"
+    assert report[0].worst_excess == pytest.approx(0.005, rel=1e-12)
+    assert "20.00 mm" in str(report[0]) and "5.00 mm" in str(report[0]) and "deg" not in str(report[0])
 
 
 def test_scenario_from_dict():

@@ -89,7 +89,8 @@ def summary(result: SimulationResult, scenario: str, controller: str, params: st
 
 
 def limit_report(plan, hand) -> list[dict]:
-    """The plan's joint-limit violations (reported, never clamped), as JSON-able rows (rad, s)."""
+    """The plan's joint-limit violations (reported, never clamped), as JSON-able rows (rad, or m for a
+    prismatic joint; s)."""
     return [{"joint": v.joint, "bound": v.bound, "limit": v.limit, "t_start": v.t_start, "t_end": v.t_end,
              "worst_excess": v.worst_excess, "text": str(v)} for v in plan.limit_report(hand)]
 
