@@ -226,23 +226,26 @@ class _StackedRegressor:
     Before the congruence B^T, every entry of the regressor is a sum of terms
     ``coefficient * feature`` with constant coefficients (L_i, g, 1) and the features
     ``cos|sin(psi_j - psi_i) * (alpha_r|w wr)_(i|j)``, ``cos|sin psi_j`` and ``alpha_r_j``; B^T
-    only sums rows with signs. So Y is a sum over precomputed (entry, feature,
-    coefficient) triplets, one ``np.bincount``: a dozen numpy calls for all the digits
-    at once (chains stacked, padded to the longest with sign-0 links), instead of a
-    few hundred small-array operations.
+    only sums rows with signs. Every feature is a product of three factors, a cosine
+    of a linear function of q and two linear functions of (v, vr, ar) (the missing
+    ones equal to 1), so Y is a sum over precomputed (entry, factors, coefficient)
+    triplets: one linear map of the state, one cosine, three gathers and one
+    ``np.bincount`` for all the digits at once (chains stacked, padded to the
+    longest with sign-0 links), instead of a few hundred small-array operations.
     """
 
     def __init__(self, chains: list[PlanarChain], nv: int, p: int) -> None:
         k, n = len(chains), max(c.n for c in chains)
         first, second = np.triu_indices(n, 1)  # pairs (i, j), i < j
-        npair = first.size
+        npair, kn = first.size, k * n
         self.nv, self.k, self.n, self.npair = nv, k, n, npair
         offsets = np.zeros((k, n))  # padding links: no joint, zero angle
         for a, c in enumerate(chains):
             offsets[a, :c.n] = c.link_offsets
-        # state_map: concat(q, v, vr, ar) @ state_map = (angles, w, wr, alpha_r), with the absolute rates
-        # w = B v (per chain, padded) and angles = (psi_j - psi_i per pair, the same - pi/2, psi_j, psi_j - pi/2)
-        # minus psi0, so that one cos gives the cosines and sines of the relative and absolute link angles.
+        # state_map: concat(q, v, vr, ar, 1) @ state_map = y = (angles, 0, w, wr, alpha_r, 1), with the
+        # absolute rates w = B v (per chain, padded) and angles = (psi_j - psi_i per pair, the same - pi/2,
+        # psi_j, psi_j - pi/2) minus psi0 per chain, so that one cos gives the cosines and sines of the
+        # relative and absolute link angles, and cos(0) = 1.
         absolute = np.zeros((nv, k, n))  # q -> psi - psi0: gather, signs and cumulative sum
         for a, c in enumerate(chains):
             for j in range(c.n):
@@ -251,31 +254,36 @@ class _StackedRegressor:
         diff[second, np.arange(npair)], diff[first, np.arange(npair)] = 1.0, -1.0
         angle_map = np.hstack([diff, diff, np.eye(n), np.eye(n)])
         quarter = np.concatenate([np.zeros(npair), np.full(npair, -np.pi / 2), np.zeros(n), np.full(n, -np.pi / 2)])
-        self.angle_shift = (offsets @ angle_map + quarter).reshape(-1)
         width = angle_map.shape[1]
-        self.n_angles = k * width
-        self.state_map = np.zeros((4 * nv, k * width + 3 * k * n))
-        self.state_map[:nv, :k * width] = np.einsum("zaj,jc->zac", absolute, angle_map).reshape(nv, -1)
+        n_angles = k * width
+        self.n_cos = n_angles + 1  # the angles and the constant 0
+        self.angle_shift = np.append((offsets @ angle_map + quarter).reshape(-1), 0.0)
+        w0, wr0, alpha0, one = self.n_cos, self.n_cos + kn, self.n_cos + 2 * kn, self.n_cos + 3 * kn
+        self.state_map = np.zeros((4 * nv + 1, one + 1))
+        self.state_map[:nv, :n_angles] = np.einsum("zaj,jc->zac", absolute, angle_map).reshape(nv, -1)
         for block in range(3):
             rows = slice((block + 1) * nv, (block + 2) * nv)
-            self.state_map[rows, k * width + block * k * n:k * width + (block + 1) * k * n] = absolute.reshape(nv, -1)
-        # rates = concat(alpha_r, w wr) @ rate_map: (alpha_i, alpha_j, ww_i, ww_j) per pair.
-        self.rate_map = np.zeros((2 * n, 4 * npair))
-        for r, (kind, end) in enumerate(((0, first), (0, second), (1, first), (1, second))):
-            self.rate_map[kind * n + end, r * npair + np.arange(npair)] = 1.0
+            self.state_map[rows, w0 + block * kn:w0 + (block + 1) * kn] = absolute.reshape(nv, -1)
+        self.state_map[4 * nv, one] = 1.0
+        # the same from (q, v, r, ar) with r = vr - v (the adaptive law's filtered error)
+        self.tracking_map = self.state_map.copy()
+        self.tracking_map[nv:2 * nv] += self.state_map[2 * nv:3 * nv]
+        self._one = np.ones(1)
 
-        def pair_feature(trig: int, rate: int, a: int, pair: int) -> int:  # trig 0 cos, 1 sin; rate as above
-            return ((a * 2 + trig) * 4 + rate) * npair + pair
+        def pair_feature(trig: int, rate: int, a: int, pair: int) -> tuple[int, int, int]:
+            """cos|sin (trig 0|1) of pair's relative angle times alpha_i, alpha_j, ww_i or ww_j (rate 0-3)."""
+            link = a * n + (first if rate in (0, 2) else second)[pair]
+            return (a * width + trig * npair + pair,) + ((alpha0 + link, one) if rate < 2 else (w0 + link, wr0 + link))
 
-        def link_feature(trig: int, a: int, j: int) -> int:  # trig 0 cos psi_j, 1 sin psi_j, 2 alpha_r_j
-            return 8 * k * npair + (a * 2 + trig) * n + j if trig < 2 else 8 * k * npair + 2 * k * n + a * n + j
+        def link_feature(trig: int, a: int, j: int) -> tuple[int, int, int]:  # cos psi_j, sin psi_j, alpha_r_j
+            return (a * width + 2 * npair + trig * n + j, one, one) if trig < 2 else (n_angles, alpha0 + a * n + j, one)
 
         rows, feats, coefs = [], [], []
         col0 = 0
         for a, c in enumerate(chains):
             length, (gx, gy) = c.link_lengths, c.gravity
 
-            def add(row: int, link: int, kind: int, feature: int, coef: float) -> None:
+            def add(row: int, link: int, kind: int, feature: tuple[int, int, int], coef: float) -> None:
                 if kind < p and coef != 0.0:
                     for m in range(row + 1):  # B^T: row m collects the rows r >= m, times s_m
                         rows.append(c.joint_indices[m])
@@ -303,19 +311,20 @@ class _StackedRegressor:
             col0 += p * c.n
         self.nb = col0
         self.dst = np.array([r * col0 + col for r, (col, _) in zip(rows, coefs)], dtype=int)
-        self.src = np.array(feats, dtype=int)
+        self.cos_index, self.factor1, self.factor2 = (np.array(x, dtype=int) for x in zip(*feats))
         self.coef = np.array([coef for _, coef in coefs])
 
     def __call__(self, q: np.ndarray, v: np.ndarray, vr: np.ndarray, ar: np.ndarray) -> np.ndarray:
-        k, n, npair = self.k, self.n, self.npair
-        y = np.concatenate((q, v, vr, ar)) @ self.state_map
-        trig = np.cos(y[:self.n_angles] + self.angle_shift).reshape(k, -1)  # (k, 2 P + 2 n)
-        w, wr, alpha = y[self.n_angles:].reshape(3, k, n)
-        rates = np.concatenate((alpha, w * wr), axis=1) @ self.rate_map  # (k, 4 P)
-        products = trig[:, :2 * npair].reshape(k, 2, 1, npair) * rates.reshape(k, 1, 4, npair)
-        f = np.concatenate((products.reshape(-1), trig[:, 2 * npair:].reshape(-1), alpha.reshape(-1)))
-        return np.bincount(self.dst, weights=self.coef * f[self.src], minlength=self.nv * self.nb).reshape(
-            self.nv, self.nb)
+        return self._evaluate(np.concatenate((q, v, vr, ar, self._one)) @ self.state_map)
+
+    def tracking(self, q: np.ndarray, v: np.ndarray, r: np.ndarray, ar: np.ndarray) -> np.ndarray:
+        """The same with vr = v + r."""
+        return self._evaluate(np.concatenate((q, v, r, ar, self._one)) @ self.tracking_map)
+
+    def _evaluate(self, y: np.ndarray) -> np.ndarray:
+        cosines = np.cos(y[:self.n_cos] + self.angle_shift)
+        weights = self.coef * cosines[self.cos_index] * y[self.factor1] * y[self.factor2]
+        return np.bincount(self.dst, weights=weights, minlength=self.nv * self.nb).reshape(self.nv, self.nb)
 
 
 class ClosedFormHand:
@@ -504,7 +513,7 @@ class ClosedFormHand:
 
     def tracking_regressor(self, q: np.ndarray, v: np.ndarray, r: np.ndarray, ar: np.ndarray) -> np.ndarray:
         """Y(q, v, v + r, ar), unchecked: the Slotine-Li regressor from the filtered error r = qr_dot - q_dot."""
-        return self._regressor(q, v, v + r, ar)
+        return self._regressor.tracking(q, v, r, ar)
 
     def __repr__(self) -> str:
         return (f"ClosedFormHand({self.hand.urdf_path!r}, digits={list(self.digits)}, "
