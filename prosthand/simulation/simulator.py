@@ -371,12 +371,12 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
         # The implicit part is the law's linearisation about this step's start (t, q, v, s) in the
         # tracking-error coordinates: f_I = J (x - x_n - (x_d(t') - x_d(t))), the feedback moving with
         # the reference x_d = (qd, qd_dot), to first order f_I = J (x - x_n) + F (t' - t) with
-        # F = -J x_d'(t) (any F keeps the split f_E + f_I = f exact). Left
-        # explicit, the reference's motion is a stiff forcing that lags the stages: the state sat off
-        # the slow manifold by O(h) (a plant acceleration of tens of rad/s^2 where the motion has ~1),
-        # which bounded the step (half the steps, the same deviation from converged runs). f_I acts
-        # on deviations only, so the large, balanced feedback terms never pass through the frozen
-        # M^-1, and at the step's start f_E is the whole right-hand side.
+        # F = -J x_d'(t) (any F keeps the split f_E + f_I = f exact). Left explicit, the reference's
+        # motion is a stiff forcing that lags the stages: the state sat off the slow manifold by O(h)
+        # (a plant acceleration of tens of rad/s^2 where the motion has ~1), which bounded the step
+        # (half the steps, the same deviation from converged runs). f_I acts on deviations only, so
+        # the large, balanced feedback terms never pass through the frozen M^-1, and at the step's
+        # start f_E is the whole right-hand side.
         fe1, se1 = a1, s_dot1
         Bs_se1 = Bs @ se1
         last_bad = None
