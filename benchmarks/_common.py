@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 
 __all__ = ["Timing", "measure", "median_of", "machine", "machine_text", "emit", "verdict", "table"]
 
@@ -61,6 +62,13 @@ def measure(call: Callable[[], object], *, states_per_call: int = 1, min_states:
         samples[i] = (clock() - t0) / k
     q1, q2, q3 = np.percentile(samples, [25, 50, 75])
     return Timing(q2 * 1e-9, (q3 - q1) * 1e-9, k * n_samples, n_samples)
+
+
+def gravity_free(model: pin.Model) -> pin.Model:
+    """A copy of `model` without gravity (for C q_dot alone, and the Slotine-Li regressor's second call)."""
+    out = pin.Model(model)
+    out.gravity = pin.Motion.Zero()
+    return out
 
 
 def median_of(runs: int, call: Callable[[], float]) -> tuple[float, list[float]]:

@@ -51,7 +51,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
-from _common import emit, machine, machine_text, measure, median_of, table, verdict
+from _common import emit, gravity_free, machine, machine_text, measure, median_of, table, verdict
 from prosthand import Hand, load_hand
 from prosthand.config import SimulateConfig
 from prosthand.control import Gains
@@ -255,8 +255,7 @@ def controller_steps(hand: Hand, budget: dict) -> list[dict]:
         entry = {"params": params, "us_median": step.median_s * 1e6, "us_iqr": step.iqr_s * 1e6,
                  "regressor_us": regressor.median_s * 1e6, "bare_pinocchio_regressor_us": None}
         if params == "standard":  # the two calls of Hand.tracking_regressor: with gravity, and without
-            still = pin.Model(hand.model)
-            still.gravity = pin.Motion.Zero()
+            still = gravity_free(hand.model)
             d_full, d_still = hand.model.createData(), still.createData()
             vp, vm, zero = 0.5 * (v + qr_dot), 0.5 * (qr_dot - v), np.zeros(hand.nv)
             reg = pin.computeJointTorqueRegressor

@@ -48,7 +48,7 @@ from collections.abc import Callable
 import numpy as np
 import pinocchio as pin
 
-from _common import machine, machine_text, measure, emit, table
+from _common import emit, gravity_free, machine, machine_text, measure, table
 from prosthand import Hand, load_hand
 from prosthand.dynamics import ClosedFormHand, PlanarChain, planar_chains
 from prosthand.dynamics import closed_form as cf
@@ -158,19 +158,13 @@ def _hand_api(backend, quantity: str, q, v, a, tau, vr, ar) -> Callable[[], np.n
     return lambda: backend.slotine_li_regressor(q, v, vr, ar)
 
 
-def _model_with_gravity(model: pin.Model, scale: float) -> pin.Model:
-    out = pin.Model(model)
-    out.gravity = pin.Motion(scale * np.asarray(model.gravity.linear), np.zeros(3))
-    return out
-
-
 def _pin_loop(model: pin.Model, quantity: str, s: States) -> Callable[[], np.ndarray]:
     """Bare pin calls in a Python loop over the batch, results stored row by row."""
     data = model.createData()
     q, v, a, tau, vr, ar = s.q, s.v, s.a, s.tau, s.vr, s.ar
     n_states, nv = q.shape
     if quantity == "Y_SL":
-        still = _model_with_gravity(model, 0.0)  # Y(q, (v + vr)/2, ar; g) - Y(q, (vr - v)/2, 0; 0)
+        still = gravity_free(model)  # Y(q, (v + vr)/2, ar; g) - Y(q, (vr - v)/2, 0; 0)
         d_still = still.createData()
         out = np.empty((n_states, nv, 10 * nv))
         reg, zero = pin.computeJointTorqueRegressor, np.zeros(nv)
@@ -182,7 +176,7 @@ def _pin_loop(model: pin.Model, quantity: str, s: States) -> Callable[[], np.nda
             return out
         return evaluate
     if quantity == "c":  # c = C v alone: RNEA's nonlinear effects without gravity
-        model = _model_with_gravity(model, 0.0)
+        model = gravity_free(model)
         data = model.createData()
     calls = {"M": lambda i: pin.crba(model, data, q[i]),
              "C": lambda i: pin.computeCoriolisMatrix(model, data, q[i], v[i]),
