@@ -8,9 +8,18 @@ throughout the API; frames follow ROS REP-103.
 
 from .errors import (ChainError, ConfigError, InputError, OutputError, ProsthandError, SimulationError,
                      URDFError, URDFWarning, WorkspaceError)
-from .model import Hand, default_urdf_path, load_hand
 
 __version__ = "0.1.0"
+
+_LAZY = {"Hand", "load_hand", "default_urdf_path"}  # Pinocchio is imported on first use, not by `import prosthand`
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        from . import model
+
+        return getattr(model, name)
+    raise AttributeError(f"module 'prosthand' has no attribute '{name}'")
 
 __all__ = [
     "Hand", "load_hand", "default_urdf_path",

@@ -121,7 +121,7 @@ def test_a_fault_saves_the_results_so_far(tmp_path, capsys):
 @pytest.mark.parametrize("args,message", [
     (["--duration", "-1"], "expected a positive number"),
     (["--controller", "lqr"], "invalid choice"),
-    (["--mass-scale", "nan"], "expected a positive number"),
+    (["--mass-scale", "nan"], "expected a decimal number"),
 ])
 def test_bad_options_exit_2(args, message, capsys):
     with pytest.raises(SystemExit) as exc:

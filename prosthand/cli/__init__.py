@@ -1,28 +1,43 @@
 """The ``prosthand`` command line: one module per subcommand.
 
 Each subcommand module defines ``add_parser(subparsers)`` (which registers its
-options and sets ``func``) and a ``run(args) -> int``. Errors of the
-:class:`~prosthand.errors.ProsthandError` family print one line on stderr and
-exit with status 2, without a traceback; Ctrl-C exits with status 130.
+options and sets ``func``) and a ``run(args) -> int``. Whatever goes wrong prints
+one line on stderr, never a traceback:
+
+- an error of the :class:`~prosthand.errors.ProsthandError` family: exit status 2;
+- the standard output closed early (``prosthand info | head -1``): silence, status 141
+  (128 + SIGPIPE, as a shell reports a program killed by its pipe);
+- the standard output unwritable (a full disk): one line, status 2;
+- Ctrl-C (SIGINT): status 130; SIGTERM: status 143. Both unwind the program, so that no
+  temporary file is left and an output folder's record says "interrupted";
+- anything else (a bug in prosthand, out of memory): one line naming the exception, status 1;
+  ``PROSTHAND_DEBUG=1`` shows the traceback.
+
+Importing this module loads nothing heavy: the subcommands (and numpy, Pinocchio) are imported
+inside :func:`main`, where an early Ctrl-C is handled like any other.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
+import math
+import os
+import re
+import signal
 import sys
 import warnings
 from collections.abc import Sequence
 
 from ..errors import ProsthandError
-from . import info
 
-SUBCOMMANDS = [info]
-for _name in ("crosscheck", "simulate", "scene"):  # registered when their module exists
-    try:
-        SUBCOMMANDS.append(__import__(f"{__name__}.{_name}", fromlist=[_name]))
-    except ModuleNotFoundError as _exc:
-        if _exc.name != f"{__name__}.{_name}":
-            raise
+_SUBCOMMANDS = ("info", "crosscheck", "simulate", "scene")
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+_INTEGER = re.compile(r"[+-]?\d+")
+
+
+class Terminated(BaseException):
+    """Raised in the main thread by SIGTERM while :func:`main` runs (unwinds like ``KeyboardInterrupt``)."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -35,8 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"prosthand {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for module in SUBCOMMANDS:
-        module.add_parser(sub)
+    for name in _SUBCOMMANDS:
+        __import__(f"{__name__}.{name}", fromlist=[name]).add_parser(sub)
     return parser
 
 
@@ -48,22 +63,106 @@ def add_urdf_options(parser: argparse.ArgumentParser) -> None:
                         help="accept link inertias that break the triangle inequality, with a warning")
 
 
+def number(text: str) -> float:
+    """An argparse type: a finite decimal number as people write it (``1.5``, ``-2e-3``).
+
+    Python's ``float`` also reads ``1_0`` (as 10), ``inf``, ``nan`` and surrounding blanks:
+    refused here, as a value nobody means.
+    """
+    if not _NUMBER.fullmatch(text):
+        raise argparse.ArgumentTypeError(f"expected a decimal number such as 1.5 or 2e-3, got '{text}'")
+    value = float(text)
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"'{text}' is too large (expected a finite number)")
+    return value
+
+
+def positive_number(text: str) -> float:
+    """An argparse type: a finite number > 0 (see :func:`number`)."""
+    value = number(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
+    return value
+
+
+def natural_number(text: str) -> int:
+    """An argparse type: an integer >= 0 written in decimal digits (no ``1_0``, no ``0x10``)."""
+    if not _INTEGER.fullmatch(text) or int(text) < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got '{text}'")
+    return int(text)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``prosthand`` console script; returns the exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    with warnings.catch_warnings():
-        warnings.simplefilter("always", UserWarning)  # prosthand's (URDF, sampled control), each shown
-        warnings.simplefilter("ignore", DeprecationWarning)  # the dependencies' own, not for our users
-        warnings.showwarning = _one_line_warning
-        try:
-            return int(args.func(args) or 0)
-        except ProsthandError as exc:
-            print(f"prosthand {args.command}: error: {exc}", file=sys.stderr)
-            return 2
-        except KeyboardInterrupt:
-            print(f"prosthand {args.command}: interrupted", file=sys.stderr)
-            return 130
+    command = "prosthand"
+    restore = _handle_sigterm()
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        command = f"prosthand {args.command}"
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", UserWarning)  # prosthand's (URDF, sampled control), each shown
+            warnings.simplefilter("ignore", DeprecationWarning)  # the dependencies' own, not for our users
+            warnings.showwarning = _one_line_warning
+            status = int(args.func(args) or 0)
+            sys.stdout.flush()  # a full disk or a closed pipe shows here, not at exit
+            return status
+    except ProsthandError as exc:
+        return _fail(command, f"error: {exc}", 2)
+    except KeyboardInterrupt:
+        return _fail(command, "interrupted", 130)
+    except Terminated:
+        return _fail(command, "terminated (SIGTERM)", 143)
+    except BrokenPipeError:
+        _silence_stdout()
+        return 141
+    except OSError as exc:
+        if exc.errno == errno.EPIPE:
+            _silence_stdout()
+            return 141
+        _silence_stdout()
+        return _fail(command, f"error: cannot write the output ({exc.strerror or exc})", 2)
+    except MemoryError:
+        return _fail(command, "error: out of memory", 1)
+    except Exception as exc:  # a bug: one line, the traceback on request
+        if os.environ.get("PROSTHAND_DEBUG"):
+            raise
+        text = str(exc).splitlines()[0] if str(exc) else ""
+        return _fail(command, f"internal error: {type(exc).__name__}: {text} (please report it; "
+                     "PROSTHAND_DEBUG=1 shows the traceback)", 1)
+    finally:
+        restore()
+
+
+def _fail(command: str, message: str, status: int) -> int:
+    try:
+        print(f"{command}: {message}", file=sys.stderr)
+    except (OSError, ValueError):
+        pass  # stderr closed too: the status says it
+    return status
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's final flush cannot fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
+def _handle_sigterm():
+    """Make SIGTERM raise :class:`Terminated` in the main thread while main runs; returns the undo."""
+    try:
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    except (ValueError, OSError):  # not the main thread (e.g. main called from a worker thread)
+        return lambda: None
+    return lambda: signal.signal(signal.SIGTERM, previous)
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise Terminated()
 
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:

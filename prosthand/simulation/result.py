@@ -8,6 +8,7 @@ leaves a half-written file.
 
 from __future__ import annotations
 
+import csv
 import io
 import json
 from dataclasses import dataclass, field
@@ -170,8 +171,10 @@ class SimulationResult:
 
 
 def _write_csv(path: str | Path, columns: list[str], table: np.ndarray) -> Path:
+    """A header row (names quoted by the csv module's rules, so that a joint name holding a comma, a quote or
+    a line break stays one column) and the numbers, ``%.10g``."""
     buf = io.StringIO()
-    buf.write(",".join(columns) + "\n")
+    csv.writer(buf, lineterminator="\n").writerow(columns)
     np.savetxt(buf, table, fmt="%.10g", delimiter=",")
     return write_atomic(path, buf.getvalue().encode())
 

@@ -14,7 +14,7 @@ from ..errors import InputError, URDFError
 from ..model import Hand, default_urdf_path
 from .meshcat_scene import load_visuals, pack, scene_commands
 from .objects import PAPER_ROD, Box, SceneObject, Sphere
-from .._files import write_atomic
+from .._files import output_file, write_atomic
 from .page import static_page
 
 __all__ = ["export_scene", "MAX_FRAMES", "MAX_FPS", "LIMIT_TOLERANCE"]
@@ -54,11 +54,15 @@ def export_scene(hand: Hand, path: str | os.PathLike[str], q=None, trajectory=No
         The absolute path of the file written.
 
     Raises:
-        InputError: Wrong shapes, non-finite values, `q` outside the limits (naming the joint,
-            its value and limits), times not increasing, too many frames, bad objects or `fps`.
+        InputError: `hand` is not a Hand; `path` is not a path (empty, None, an unexpanded ``~``);
+            wrong shapes, non-finite values, `q` outside the limits (naming the joint, its value
+            and limits), times not increasing, too many frames, bad objects or `fps`.
         URDFError: A visual mesh named by the URDF is missing or unreadable (naming link and file).
-        OutputError: `path` cannot be written.
+        OutputError: `path` cannot be written, or is not a regular file (a link, a device: never replaced).
     """
+    if not isinstance(hand, Hand):
+        raise InputError("hand", f"expected a prosthand Hand (from load_hand), got {type(hand).__name__}", hand)
+    output_file(path, "path")  # before the work: a None path, or /dev/null, is refused at once
     fps = _check_fps(fps)
     if q is not None and trajectory is not None:
         raise InputError("q", "give a static pose q or a trajectory, not both", q)

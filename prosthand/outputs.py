@@ -1,0 +1,209 @@
+"""A simulation's outputs: its JSON summary, and the output folder ``prosthand simulate`` writes.
+
+As a Python API (what ``prosthand simulate --out DIR`` runs)::
+
+    from prosthand import load_hand
+    from prosthand.outputs import simulate_to_folder
+    run = simulate_to_folder(load_hand(), out="prosthand-out")   # the paper's scenario
+    run.info["all_below_1deg_after_1s"], run.files
+
+The folder follows :mod:`prosthand.run_folder`'s rules: a run replaces only files an earlier
+prosthand run wrote there, one run at a time, the previous run set aside until the new one is
+complete, ``prosthand-run.json`` saying which run the folder holds and whether it finished.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .config import SimulateConfig
+from .errors import SimulationError
+from .experiment import Outcome, identifiable_estimates, run
+from .model import Hand
+from .run_folder import RECORD, RunFolder
+from .simulation import ERROR_BOUND_DEG, SimulationResult
+
+__all__ = ["summary", "limit_report", "describe", "simulation_outputs", "estimate_output_bytes",
+           "write_simulation", "simulate_to_folder", "FolderRun", "SCENE_FPS", "scene_fps"]
+
+SCENE_FPS = 30.0  # the animation's frame rate, lowered for long runs to stay within the scene's frame limit
+
+
+def summary(result: SimulationResult, scenario: str, controller: str, params: str | None) -> dict[str, Any]:
+    """The JSON summary of a run (the shape other tools read: keys scenario, controller, params,
+    duration_s, wall_time_s, steps, joints [per joint: name, digit, max_abs_err_after_1s_deg,
+    settle_time_s, rms_err_deg, peak_torque_Nm], all_below_1deg_after_1s, integrator, rejected_steps)."""
+    metrics = result.metrics()
+    return {"scenario": scenario, "controller": controller, "params": params,
+            "duration_s": float(result.t[-1] - result.t[0]), "wall_time_s": result.metadata["wall_time_s"],
+            "steps": result.metadata["steps"],
+            "joints": [{"name": m.name, "digit": m.digit, "max_abs_err_after_1s_deg": m.max_abs_err_after_1s_deg,
+                        "settle_time_s": m.settle_time_s, "rms_err_deg": m.rms_err_deg,
+                        "peak_torque_Nm": m.peak_torque_Nm} for m in metrics],
+            "all_below_1deg_after_1s": result.all_below(bound_deg=ERROR_BOUND_DEG),
+            "integrator": result.metadata.get("integrator"), "rejected_steps": result.metadata.get("rejected_steps")}
+
+
+def limit_report(plan, hand: Hand) -> list[dict[str, Any]]:
+    """The plan's joint-limit violations (reported, never clamped), as JSON-able rows (rad, or m for a
+    prismatic joint; s)."""
+    return [{"joint": v.joint, "bound": v.bound, "limit": v.limit, "t_start": v.t_start, "t_end": v.t_end,
+             "worst_excess": v.worst_excess, "text": str(v)} for v in plan.limit_report(hand)]
+
+
+def describe(outcome: Outcome, hand: Hand, config: SimulateConfig) -> tuple[dict[str, Any], Any]:
+    """The summary of a finished run (with the plan's limit report) and its identifiable estimates.
+
+    Returns:
+        (info, estimates): the JSON summary (:func:`summary` plus ``plan_limit_violations``) and
+        :func:`~prosthand.experiment.identifiable_estimates` (``None`` when nothing was estimated).
+    """
+    params = config.params if config.controller == "adaptive" else None
+    info = summary(outcome.result, outcome.scenario, config.controller, params)
+    info["plan_limit_violations"] = limit_report(outcome.plan, hand)
+    return info, identifiable_estimates(outcome.result, hand)
+
+
+def simulation_outputs(hand: Hand, config: SimulateConfig, *, scene: bool = True) -> list[str]:
+    """Every file name a run of `config` on `hand` may write (partial results of a fault included)."""
+    names = ["results.npz", "results.csv"]
+    if config.controller == "adaptive":
+        names += ["estimates.csv", "estimates.png"]
+    for digit in hand.digits:
+        names += [f"errors_{digit}.png", f"angles_{digit}.png"]
+    names.append("torques.png")
+    if scene:
+        names.append("scene.html")
+    return names + ["summary.json", "results_partial.npz", "results_partial.csv"]
+
+
+def estimate_output_bytes(hand: Hand, config: SimulateConfig) -> int:
+    """A generous estimate of a run's output size, bytes (checked against the free space before the run).
+
+    Text columns at 17 bytes a number, the ``.npz`` uncompressed, the scene at 40 bytes per joint
+    and frame plus 2 MB of viewer, 150 kB a plot, twice that for the files replaced last.
+    """
+    options = config.simulation
+    rows = options.duration * options.output_rate + 2
+    states = 10 * hand.model.nbodies if config.controller == "adaptive" else 0
+    numbers = rows * (1 + 5 * hand.nv + 2 * states)
+    frames = min(options.duration * SCENE_FPS + 2, _max_frames())
+    plots = 2 * len(hand.digits) + 2
+    total = numbers * (8 + 17) + frames * hand.nv * 40 + 2e6 + plots * 150e3
+    return int(2 * total)
+
+
+def _max_frames() -> int:
+    from .visualization import MAX_FRAMES
+
+    return MAX_FRAMES
+
+
+def scene_fps(duration: float) -> float:
+    """The animation's frame rate for a run of `duration` s: :data:`SCENE_FPS`, lower for a run so long that
+    the scene's frame limit would be reached (a finished simulation never fails on its scene)."""
+    frames = _max_frames() - 2  # the first frame and the final pose are extra keys
+    return SCENE_FPS if duration * SCENE_FPS <= frames else frames / duration
+
+
+def write_simulation(folder: RunFolder, result: SimulationResult, info: dict[str, Any], estimates, hand: Hand, *,
+                     scene: bool = True) -> list[Path]:
+    """Write every output file of a finished run into `folder` (each atomically, each recorded).
+
+    The results come first (``results.npz``, ``results.csv``, ``estimates.csv``), then the plots and
+    the scene, ``summary.json`` last, its ``outputs`` listing every file (the record included).
+    The caller marks the run complete (:meth:`RunFolder.complete`).
+
+    Returns:
+        The paths written, ``summary.json`` last.
+    """
+    from .plots import plot_all
+
+    written = [folder.record(result.save(folder.path("results.npz"))),
+               folder.record(result.to_csv(folder.path("results.csv")))]
+    if result.state.size:
+        written.append(folder.record(result.estimates_to_csv(folder.path("estimates.csv"))))
+    for path in plot_all(result, folder.folder, estimates):
+        written.append(folder.record(path))
+    if scene and result.t.size > 1:
+        from .visualization import export_scene
+
+        fps = scene_fps(float(result.t[-1] - result.t[0]))
+        written.append(folder.record(export_scene(hand, folder.path("scene.html"), trajectory=(result.t, result.q),
+                                                  fps=fps)))
+    summary_path = folder.path("summary.json")
+    info["outputs"] = [str(p) for p in [*written, summary_path, folder.folder / RECORD]]
+    written.append(folder.write("summary.json", (json.dumps(info, indent=2) + "\n").encode()))
+    return written
+
+
+@dataclass(frozen=True)
+class FolderRun:
+    """A run written into an output folder.
+
+    Attributes:
+        outcome: The :class:`~prosthand.experiment.Outcome` (result, plan, plant, controller).
+        info: The JSON summary written as ``summary.json``.
+        estimates: The identifiable estimates ``(names, history, true)`` or ``None``.
+        files: Every file written, ``summary.json`` then the record ``prosthand-run.json`` last.
+    """
+
+    outcome: Outcome
+    info: dict[str, Any]
+    estimates: Any
+    files: list[Path]
+
+
+def simulate_to_folder(hand: Hand, config: SimulateConfig = SimulateConfig(), out: str | Path = "prosthand-out", *,
+                       progress: Callable[[float], None] | None = None, scene: bool = True,
+                       report: Callable[[dict[str, Any], Any], None] | None = None) -> FolderRun:
+    """Run `config` on `hand` and write every output into the folder `out` (what ``prosthand simulate`` does).
+
+    The folder is checked and the previous run set aside before the simulation starts (see
+    :mod:`prosthand.run_folder`); on a simulation fault the results so far are written as
+    ``results_partial.npz`` and ``.csv`` and the record says ``"failed"``.
+
+    Args:
+        hand, config: As for :func:`prosthand.experiment.run`.
+        out: The output folder (created if missing).
+        progress: Called with the simulated fraction in [0, 1].
+        scene: Also write ``scene.html``.
+        report: Called with ``(info, estimates)`` once the simulation is done, before the files
+            are written (the command line prints its table there).
+
+    Raises:
+        OutputError: The folder cannot be used (nothing in it changed then) or a file cannot be written.
+        SimulationError: The run failed; the message names the partial results' files.
+        ConfigError, InputError: Invalid configuration for this hand.
+    """
+    with RunFolder(out, simulation_outputs(hand, config, scene=scene), command="simulate",
+                   bytes_needed=estimate_output_bytes(hand, config), metadata={"config": config.to_dict()}) as folder:
+        try:
+            outcome = run(hand, config, progress=progress)
+        except SimulationError as exc:
+            raise _save_partial(folder, exc) from None
+        info, estimates = describe(outcome, hand, config)
+        if report is not None:
+            report(info, estimates)
+        write_simulation(folder, outcome.result, info, estimates, hand, scene=scene)
+        folder.complete()
+    return FolderRun(outcome, info, estimates, folder.files)
+
+
+def _save_partial(folder: RunFolder, exc: SimulationError) -> SimulationError:
+    """Write a failed run's results so far, mark the run failed, and return the error to raise."""
+    kept = folder.previous_text()
+    partial = exc.partial
+    if partial is None or not partial.t.size:
+        folder.fail(str(exc).splitlines()[0])
+        return SimulationError(f"{exc}{kept}", time=exc.time, joint=exc.joint, partial=partial)
+    folder.record(partial.save(folder.path("results_partial.npz")))
+    folder.record(partial.to_csv(folder.path("results_partial.csv")))
+    folder.fail(str(exc).splitlines()[0])
+    return SimulationError(f"{exc}; the results so far are in {folder.folder}/results_partial.npz and .csv{kept}",
+                           time=exc.time, joint=exc.joint, partial=partial)
+
