@@ -25,6 +25,21 @@ as "error in units of the quantity's scale". The base map is compared per
 parameter, since its entries mix kg m^2 and kg m. A check passes at
 ``max_rel_err <= TOLERANCE`` (1e-10).
 
+A quantity can be zero by structure (C and C v of a one-joint digit, G of a digit whose
+plane is horizontal, a first moment of a centre of mass on the joint axis), and then
+the reference is round-off (7e-21 N m s/rad) and the closed form an exact 0. So the
+largest reference magnitude is floored at :data:`ZERO_FLOOR` (1e-3) times the
+quantity's natural scale on the digit, from its moving mass m (kg), its reach L (the
+sum of its link lengths, m), the in-plane gravity |g| and the sampling bounds V, A:
+m L^2 for M and the ZZ parameters, m L^2 V for C, m L^2 V^2 for C v,
+m L (L A + |g|) for the torques (G, Y pi_b, Appendix A), m L for the first moments,
+L for fingertip positions (plus the digit's base offset) and J, L V for J dot, 1 for
+rotations and angles, and 1 rad over the plan's duration (squared) for its rates (the
+whole-hand checks take the largest digit's scale). On real hands every reference is
+above a few per cent of its scale, so the floor changes nothing there; a structural
+zero's round-off (about 1e-16 of the scale) reads as about 1e-13. (A digit of zero
+reach has no floor.)
+
 An erratum is confirmed when, on every digit it applies to, the printed form's
 relative error exceeds :data:`PRINTED_MIN` (1e-6, far above round-off) and the
 corrected form's is within :data:`TOLERANCE`. If the printed and the correct term
@@ -53,9 +68,11 @@ from .errors import InputError, WorkspaceError
 from .model import Hand
 from .planning import PAPER, DigitTarget, PaperScenario, TaskSpacePlan
 
-__all__ = ["TOLERANCE", "PRINTED_MIN", "DEFAULT_SEED", "Check", "Erratum", "CrosscheckReport", "run_crosscheck"]
+__all__ = ["TOLERANCE", "PRINTED_MIN", "ZERO_FLOOR", "DEFAULT_SEED", "Check", "Erratum", "CrosscheckReport",
+           "run_crosscheck"]
 
 TOLERANCE = 1e-10  # relative: a corrected quantity further from its reference fails
+ZERO_FLOOR = 1e-3  # of a quantity's natural scale: a smaller reference counts as zero (module docstring)
 PRINTED_MIN = 1e-6  # relative: a printed form further than this from Pinocchio is wrong
 DEFAULT_SEED = 20110505
 SAMPLE_VELOCITY = 3.0  # rad/s
@@ -189,15 +206,42 @@ class CrosscheckReport:
 # Sampling and comparison
 # ------------------------------------------------------------------------------------------------
 
-def _errors(mine: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
+def _errors(mine: np.ndarray, reference: np.ndarray, scale: float = 0.0) -> tuple[float, float]:
+    """(max abs error, relative error); the reference magnitude is floored at ZERO_FLOOR * `scale`."""
     err = float(np.max(np.abs(np.asarray(mine) - np.asarray(reference)), initial=0.0))
-    scale = float(np.max(np.abs(reference), initial=0.0))
-    return err, (err / scale if scale > 0 else (0.0 if err == 0 else math.inf))
+    size = max(float(np.max(np.abs(reference), initial=0.0)), ZERO_FLOOR * scale)
+    return err, (err / size if size > 0 else (0.0 if err == 0 else math.inf))
 
 
-def _check(digit: str, quantity: str, reference_name: str, unit: str, mine, reference) -> Check:
-    err, rel = _errors(mine, reference)
+def _check(digit: str, quantity: str, reference_name: str, unit: str, mine, reference, scale: float) -> Check:
+    """`mine` against `reference`; `scale` is the quantity's natural magnitude (module docstring)."""
+    err, rel = _errors(mine, reference, scale)
     return Check(digit, quantity, reference_name, unit, err, rel, bool(rel <= TOLERANCE))
+
+
+@dataclass(frozen=True)
+class _Scales:
+    """A digit's natural magnitudes, the scales of the zero floor (module docstring)."""
+
+    mass: float  # kg, the digit's moving mass
+    reach: float  # m, the sum of its link lengths
+    gravity: float  # m/s^2, in its plane
+
+    @classmethod
+    def of(cls, chain: PlanarChain) -> "_Scales":
+        return cls(float(np.sum(chain.masses)), float(np.sum(chain.link_lengths)), float(np.linalg.norm(chain.gravity)))
+
+    @property
+    def inertia(self) -> float:  # kg m^2
+        return self.mass * self.reach ** 2
+
+    @property
+    def moment(self) -> float:  # kg m
+        return self.mass * self.reach
+
+    @property
+    def torque(self) -> float:  # N m
+        return self.moment * (self.reach * SAMPLE_ACCELERATION + self.gravity)
 
 
 def _sample_angles(hand: Hand, rng: np.random.Generator, n: int) -> np.ndarray:
@@ -257,14 +301,15 @@ def _dynamics_checks(chain: PlanarChain, s: _States, ref: _Reference) -> list[Ch
     q, v, vr, ar = (x[:, idx] for x in (s.q, s.v, s.vr, s.ar))
     C = cf.coriolis_matrix(chain, q, v)
     y = cf.slotine_li_regressor(chain, q, v, vr, ar)
-    d, pin = chain.digit, "pinocchio"
+    d, pin, scale = chain.digit, "pinocchio", _Scales.of(chain)
     return [
-        _check(d, "M", pin, "kg m^2", cf.mass_matrix(chain, q), _block(ref.M, idx)),
-        _check(d, "C (Christoffel)", pin, "N m s/rad", C, _block(ref.C, idx)),
+        _check(d, "M", pin, "kg m^2", cf.mass_matrix(chain, q), _block(ref.M, idx), scale.inertia),
+        _check(d, "C (Christoffel)", pin, "N m s/rad", C, _block(ref.C, idx), scale.inertia * SAMPLE_VELOCITY),
         _check(d, "c = C v", pin, "N m", cf.coriolis_vector(chain, q, v),
-               np.einsum("bij,bj->bi", _block(ref.C, idx), v)),
-        _check(d, "G", pin, "N m", cf.gravity(chain, q), _block(ref.G, idx)),
-        _check(d, "Y pi_b", pin + " M ar+C vr+G", "N m", y @ cf.base_parameters(chain), _block(ref.f, idx)),
+               np.einsum("bij,bj->bi", _block(ref.C, idx), v), scale.inertia * SAMPLE_VELOCITY ** 2),
+        _check(d, "G", pin, "N m", cf.gravity(chain, q), _block(ref.G, idx), scale.torque),
+        _check(d, "Y pi_b", pin + " M ar+C vr+G", "N m", y @ cf.base_parameters(chain), _block(ref.f, idx),
+               scale.torque),
     ]
 
 
@@ -274,7 +319,7 @@ def _kinematics_checks(hand: Hand, chain: PlanarChain, s: _States) -> list[Check
     idx = list(chain.joint_indices)
     q, v = s.q[:, idx], s.v[:, idx]
     model, data = hand.model, hand.model.createData()
-    fid = model.getFrameId(chain.tip_frame)
+    fid = hand.frame_id(chain.tip_frame)  # a link's frame, also when a joint has its name
     n = q.shape[0]
     pos, rot = np.empty((n, 3)), np.empty((n, 3, 3))
     jac, jac_dot = np.empty((n, 3, chain.n)), np.empty((n, 3, chain.n))
@@ -291,11 +336,12 @@ def _kinematics_checks(hand: Hand, chain: PlanarChain, s: _States) -> list[Check
         jac[i] = np.vstack([(axes.T @ j6[:3])[:2], axes[:, 2] @ j6[3:]])
         jac_dot[i] = np.vstack([(axes.T @ jd6[:3])[:2], axes[:, 2] @ jd6[3:]])
     my_pos, my_rot = kin.forward_hand(chain, q)
-    d, ref = chain.digit, "pinocchio frame"
-    checks = [_check(d, "FK position (hand)", ref, "m", my_pos, pos),
-              _check(d, "FK rotation (hand)", ref, "1", my_rot, rot),
-              _check(d, "J", ref + " Jacobian", "m/rad", kin.jacobian(chain, q), jac),
-              _check(d, "J dot", ref + " Jacobian", "m/(rad s)", kin.jacobian_dot(chain, q, v), jac_dot)]
+    d, ref, reach = chain.digit, "pinocchio frame", _Scales.of(chain).reach
+    checks = [_check(d, "FK position (hand)", ref, "m", my_pos, pos, reach + float(np.linalg.norm(chain.base_origin))),
+              _check(d, "FK rotation (hand)", ref, "1", my_rot, rot, 1.0),
+              _check(d, "J", ref + " Jacobian", "m/rad", kin.jacobian(chain, q), jac, reach),
+              _check(d, "J dot", ref + " Jacobian", "m/(rad s)", kin.jacobian_dot(chain, q, v), jac_dot,
+                     reach * SAMPLE_VELOCITY)]
     if chain.n in (2, 3):
         checks += _ik_checks(chain, q)
     return checks
@@ -315,7 +361,7 @@ def _ik_checks(chain: PlanarChain, q: np.ndarray) -> list[Check]:
     checks = []
     for elbow in kin.ELBOWS:
         err = _task_error(chain, x, kin.inverse(chain, x, elbow))
-        checks.append(_check(d, f"FK(IK) elbow {elbow}", "target", units, x + err, x))
+        checks.append(_check(d, f"FK(IK) elbow {elbow}", "target", units, x + err, x, _Scales.of(chain).reach))
     # q from x is ill-conditioned at a singular posture (error ~ eps / |sin beta|): leave out the
     # samples within 1e-3 rad of one, where the task does not determine the angles.
     psi = np.cumsum(chain.joint_signs * q, axis=1) + chain.link_offsets
@@ -327,7 +373,7 @@ def _ik_checks(chain: PlanarChain, q: np.ndarray) -> list[Check]:
         rows = branch == elbow
         if rows.any():
             back[rows] = kin.inverse(chain, x[rows], elbow)
-    checks.append(_check(d, "IK(FK) both branches", "sampled q", "rad", q + kin.wrap(back - q), q))
+    checks.append(_check(d, "IK(FK) both branches", "sampled q", "rad", q + kin.wrap(back - q), q, 1.0))
     return checks
 
 
@@ -357,12 +403,13 @@ def _plan_checks(hand: Hand, chains: dict[str, PlanarChain], rng: np.random.Gene
     times = np.linspace(plan.t0 + 4 * step, plan.tf - 4 * step, samples)
     _, qd_dot, qd_ddot = plan.sample(times)
     fd_dot, fd_ddot = finite_difference_rates(plan, times, step)
-    out = []
+    out, duration = [], plan.tf - plan.t0
     for name, chain in chains.items():
         idx = list(chain.joint_indices)
         out.append(_check(name, "plan qd' = J^-1 xd'", "8th-order FD of qd", "rad/s", qd_dot[:, idx],
-                          fd_dot[:, idx]))
-        out.append(_check(name, "plan qd''", "8th-order FD of qd'", "rad/s^2", qd_ddot[:, idx], fd_ddot[:, idx]))
+                          fd_dot[:, idx], 1.0 / duration))
+        out.append(_check(name, "plan qd''", "8th-order FD of qd'", "rad/s^2", qd_ddot[:, idx], fd_ddot[:, idx],
+                          1.0 / duration ** 2))
     return out
 
 
@@ -411,12 +458,16 @@ def _base_map_checks(hand: Hand, closed: cf.ClosedFormHand, chains: dict[str, Pl
                      rng: np.random.Generator) -> list[Check]:
     checks = []
     pi = hand.parameters()
+    scales = {name: _Scales.of(chain) for name, chain in chains.items()}
     for name, chain in chains.items():
         cols = np.concatenate([np.arange(10 * j, 10 * j + 10) for j in chain.joint_indices])
         mine = bp.base_map(chain) @ pi[cols]
         true = bp.base_parameters(chain)
         err = np.abs(mine - true)
-        rel = np.where(true != 0, err / np.where(true != 0, np.abs(true), 1.0), np.where(err == 0, 0.0, math.inf))
+        kinds = [p.rsplit(".", 1)[1][:2] for p in bp.base_parameter_names(chain)]  # ZZ in kg m^2, MX, MY in kg m
+        floor = ZERO_FLOOR * np.array([scales[name].inertia if k == "ZZ" else scales[name].moment for k in kinds])
+        size = np.maximum(np.abs(true), floor)
+        rel = np.where(size > 0, err / np.where(size > 0, size, 1.0), np.where(err == 0, 0.0, math.inf))
         checks.append(Check(name, "K pi = pi_b", "closed-form pi_b", "kg m^2|kg m", float(err.max()),
                             float(rel.max()), bool(rel.max() <= TOLERANCE)))
     k_map = closed.base_map()
@@ -426,8 +477,10 @@ def _base_map_checks(hand: Hand, closed: cf.ClosedFormHand, chains: dict[str, Pl
         pi_random = _random_standard(chains, hand.nv, closed.lateral, rng)
         mine[i] = closed.slotine_li_unchecked(s.q[i], s.v[i], s.vr[i], s.ar[i]) @ (k_map @ pi_random)
         ref[i] = hand.slotine_li_unchecked(s.q[i], s.v[i], s.vr[i], s.ar[i]) @ pi_random
-    checks.append(_check("hand", "Y_b K pi (random pi)", "pinocchio Y pi", "N m", mine, ref))
-    checks.append(_check("hand", "K pi = pi_b", "ClosedFormHand", "kg m^2|kg m", k_map @ pi, closed.parameters()))
+    checks.append(_check("hand", "Y_b K pi (random pi)", "pinocchio Y pi", "N m", mine, ref,
+                         max(sc.torque for sc in scales.values())))
+    checks.append(_check("hand", "K pi = pi_b", "ClosedFormHand", "kg m^2|kg m", k_map @ pi, closed.parameters(),
+                         max(sc.moment for sc in scales.values())))
     return checks
 
 
@@ -455,11 +508,11 @@ def _appendix_checks(chain: PlanarChain, s: _States, ref: _Reference) -> list[Ch
     idx = list(chain.joint_indices)
     q, v, a = s.q[:, idx], s.v[:, idx], s.a[:, idx]
     m, c, g = printed.appendix_a(chain, q, v, inertia="com", fix=("D1", "D3", "D4"))
-    d, name = chain.digit, "App. A fixed"
+    d, name, torque = chain.digit, "App. A fixed", _Scales.of(chain).torque
     return [_check(d, f"{name} M a", "pinocchio", "N m", np.einsum("bij,bj->bi", m, a),
-                   np.einsum("bij,bj->bi", _block(ref.M, idx), a)),
-            _check(d, f"{name} C", "pinocchio", "N m", c, np.einsum("bij,bj->bi", _block(ref.C, idx), v)),
-            _check(d, f"{name} G", "pinocchio", "N m", g, _block(ref.G, idx))]
+                   np.einsum("bij,bj->bi", _block(ref.M, idx), a), torque),
+            _check(d, f"{name} C", "pinocchio", "N m", c, np.einsum("bij,bj->bi", _block(ref.C, idx), v), torque),
+            _check(d, f"{name} G", "pinocchio", "N m", g, _block(ref.G, idx), torque)]
 
 
 # ------------------------------------------------------------------------------------------------

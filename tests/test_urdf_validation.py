@@ -36,7 +36,7 @@ except ModuleNotFoundError:  # Python 3.10
 import prosthand
 from prosthand import ProsthandError, URDFError, URDFWarning, load_hand
 from prosthand.cli.info import describe
-from prosthand.model.urdf import MAX_BYTES, MAX_LINKS, MAX_MOVABLE_JOINTS, parse_urdf
+from prosthand.model.urdf import MAX_BYTES, MAX_LINKS, MAX_MOVABLE_JOINTS, parse_urdf, read_urdf
 
 CORPUS = Path(__file__).with_name("bad_urdfs")
 VALID = CORPUS / "valid_thumb.urdf"
@@ -193,11 +193,11 @@ def test_package_lookup(tmp_path):
 
     # ROS layout: the package is a folder above the URDF
     urdf = thumb_with_mesh(tmp_path / "my_hand" / "urdf", "package://my_hand/meshes/finger.stl")
-    (mesh,) = load_hand(urdf).description.meshes
+    (mesh,) = read_urdf(urdf).meshes  # the lookup alone: load_hand would also refuse the missing file
     assert mesh.path == (tmp_path / "my_hand" / "meshes" / "finger.stl").resolve()
     # the package is a subfolder of the URDF's folder
     (tmp_path / "flat" / "parts").mkdir(parents=True)
-    (mesh,) = load_hand(thumb_with_mesh(tmp_path / "flat", "package://parts/finger.stl")).description.meshes
+    (mesh,) = read_urdf(thumb_with_mesh(tmp_path / "flat", "package://parts/finger.stl")).meshes
     assert mesh.path == (tmp_path / "flat" / "parts" / "finger.stl").resolve()
     # a sibling of an ancestor is not a package of this URDF
     (tmp_path / "elsewhere").mkdir()

@@ -209,7 +209,7 @@ def planar_chain(hand: Hand, digit: str) -> PlanarChain:
         else:
             relative = frames[k - 1].T @ placements[k].rotation @ frame  # P_k in P_{k-1}: a rotation about z
             offsets.append(math.atan2(relative[1, 0], relative[0, 0]))
-    tip = model.frames[model.getFrameId(hand.fingertip_frames[digit])]
+    tip = model.frames[hand.frame_id(hand.fingertip_frames[digit])]  # the link's, when a joint has its name
     ends = [placements[k + 1].translation for k in range(len(joints) - 1)] + [tip.placement.translation]
     links = [_in_plane(frames[k], np.asarray(ends[k])) for k in range(len(joints))]
     inertias = [model.inertias[j] for j in joints]

@@ -4,8 +4,9 @@ All quantities are SI (rad, m, s, kg, N m); vectors follow ``Hand.joint_names``,
 which is Pinocchio's joint order (depth first, children sorted by joint name:
 for the default hand index, little, middle, ring, thumb). ``Hand.digits`` maps
 each digit to its joint indices, so ``q[hand.digits["thumb"]]`` is always the
-thumb's. Queries never mutate the model; each Hand owns one ``pin.Data`` for its
-queries (make your own with ``hand.model.createData()`` for other threads).
+thumb's. Queries never mutate the model. Every query is thread-safe: a Hand's
+``pin.Data`` is used under a lock (Pinocchio's bindings hold the GIL, so threads would not
+run its algorithms in parallel anyway; for that, use processes).
 
 The dynamics are those of rigid bodies, ``M(q) a + C(q, v) v + g(q) = tau``;
 joint damping, friction and armature in the URDF are not part of them.
@@ -14,7 +15,9 @@ joint damping, friction and armature in the URDF are not part of them.
 from __future__ import annotations
 
 import math
+import operator
 import os
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +25,7 @@ import pinocchio as pin
 
 from .._arrays import vector
 from ..errors import InputError, URDFError
+from .meshes import check_meshes, loader_message
 from .parameters import PARAMETER_NAMES, BodyConsistency, check_consistency
 from .urdf import URDFDescription, read_urdf
 
@@ -54,11 +58,13 @@ def load_hand(path: str | os.PathLike[str] | None = None, *,
         The :class:`Hand`.
 
     Raises:
-        URDFError: The file is unreadable or not a valid model (see :mod:`prosthand.model.urdf`).
+        URDFError: The file is unreadable or not a valid model (see :mod:`prosthand.model.urdf`), or a
+            mesh it names is missing, empty, too large or corrupt (see :mod:`prosthand.model.meshes`).
         InputError: `gravity` is not three finite numbers.
     """
     g = vector("gravity", gravity, 3)
     description = read_urdf(default_urdf_path() if path is None else path, lenient_inertia=lenient_inertia)
+    check_meshes(description)
     try:
         model = pin.buildModelFromXML(description.xml)
     except Exception as exc:  # validated and rewritten above, so any refusal here is a prosthand bug
@@ -72,6 +78,16 @@ def load_hand(path: str | os.PathLike[str] | None = None, *,
 
 
 _ANATOMICAL = ("thumb", "index", "middle", "ring", "little")
+# A name shared by frames of several types means the first of these: a link before a joint.
+_FRAME_PREFERENCE = (pin.FrameType.BODY, pin.FrameType.JOINT, pin.FrameType.FIXED_JOINT, pin.FrameType.OP_FRAME,
+                     pin.FrameType.SENSOR)
+_LISTED = 8  # names listed in a message before "..."
+
+
+def _listing(names) -> str:
+    names = list(names)
+    shown = ", ".join(f"'{n}'" for n in names[:_LISTED])
+    return shown + (f", ... ({len(names)} in all)" if len(names) > _LISTED else "")
 
 
 def _digit_name(joint_names: list[str]) -> str:
@@ -94,12 +110,21 @@ class Hand:
       ``velocity`` (rad/s or m/s).
     * :meth:`geometry_model` (``"visual"`` or ``"collision"``): Pinocchio's geometry models,
       built on first use.
+
+    Every method may be called from several threads at once (see the module docstring).
     """
 
     def __init__(self, model: pin.Model, description: URDFDescription) -> None:
         self.model = model
         self.description = description
         self._data = model.createData()
+        self._lock = threading.Lock()  # held while self._data, _data_sl or _data_still are in use
+        self._cache_lock = threading.Lock()  # held while a digit's Hand or a geometry model is built
+        self._frame_ids: dict[str, int] = {}
+        for frame_type in _FRAME_PREFERENCE:
+            for k, frame in enumerate(model.frames):
+                if frame.type == frame_type:
+                    self._frame_ids.setdefault(frame.name, k)
         self.nq, self.nv = model.nq, model.nv
         self.joint_names: list[str] = [model.names[i] for i in range(1, model.njoints)]
         self.body_names: list[str] = [description.joints[n].child for n in self.joint_names]
@@ -119,8 +144,8 @@ class Hand:
             names, groups = [names[k] for k in order], [groups[k] for k in order]
         self.digits: dict[str, tuple[int, ...]] = {
             name: tuple(model.joints[i].idx_q for i in members) for name, members in zip(names, groups)}
-        self.fingertip_frames: dict[str, str] = {
-            name: self._distal_frame(members[-1]) for name, members in zip(names, groups)}
+        self._fingertip_ids = {name: self._distal_frame(members[-1]) for name, members in zip(names, groups)}
+        self.fingertip_frames: dict[str, str] = {name: model.frames[k].name for name, k in self._fingertip_ids.items()}
         # The Slotine-Li regressor takes two regressor calls: one on the model, one on a copy
         # without gravity (see slotine_li_regressor), each with its own data.
         self._model_still = pin.Model(model)
@@ -137,15 +162,15 @@ class Hand:
             joint = self.model.parents[joint]
         return joint == ancestor
 
-    def _distal_frame(self, joint: int) -> str:
-        """The frame on `joint`'s body farthest from the joint axis origin (the fingertip)."""
-        best, best_dist = self.model.names[joint], -1.0
-        for frame in self.model.frames:
+    def _distal_frame(self, joint: int) -> int:
+        """The id of the link frame on `joint`'s body farthest from the joint axis origin (the fingertip)."""
+        best, best_dist = -1, -1.0
+        for k, frame in enumerate(self.model.frames):
             if frame.parentJoint == joint and frame.type == pin.FrameType.BODY:
                 dist = float(np.linalg.norm(frame.placement.translation))
                 if dist > best_dist + 1e-15:
-                    best, best_dist = frame.name, dist
-        return best
+                    best, best_dist = k, dist
+        return best  # every joint moves its child link, so there is one
 
     @property
     def gravity_vector(self) -> np.ndarray:
@@ -157,12 +182,25 @@ class Hand:
         """The URDF file this hand was read from."""
         return self.description.path
 
+    def _joint_index(self, index: int) -> int:
+        """`index` as a joint index into q; InputError for anything else (a bool, a float, out of range)."""
+        try:
+            k = operator.index(index) if not isinstance(index, (bool, np.bool_)) else None
+        except TypeError:
+            k = None
+        if k is None or not 0 <= k < self.nq:
+            raise InputError("index", f"{index!r} is not a joint index; expected an integer in 0..{self.nq - 1}",
+                             index)
+        return k
+
     def digit_of_joint(self, index: int) -> str:
-        """The name of the digit that joint `index` (into q) belongs to."""
-        for name, idx in self.digits.items():
-            if index in idx:
-                return name
-        raise InputError("index", f"{index} is not a joint index (0..{self.nq - 1})", index)
+        """The name of the digit that joint `index` (into q) belongs to.
+
+        Raises:
+            InputError: `index` is not an integer in 0..nq-1.
+        """
+        k = self._joint_index(index)
+        return next(name for name, idx in self.digits.items() if k in idx)
 
     def link_lengths(self) -> dict[str, float]:
         """Body name to the distance from its joint to the next joint (or its fingertip frame), m."""
@@ -172,7 +210,7 @@ class Hand:
             if kids:
                 t = self.model.jointPlacements[kids[0]].translation
             else:
-                t = self.model.frames[self.model.getFrameId(self._distal_frame(i))].placement.translation
+                t = self.model.frames[self._distal_frame(i)].placement.translation
             out[self.body_names[i - 1]] = float(np.linalg.norm(t))
         return out
 
@@ -182,49 +220,66 @@ class Hand:
         return pin.neutral(self.model)
 
     def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
-        """(nq,) uniform draw inside the limits (a joint with lower == upper stays there)."""
+        """(nq,) uniform draw inside the limits (a joint with lower == upper stays there).
+
+        Raises:
+            InputError: `rng` is not a ``numpy.random.Generator``.
+        """
+        if not isinstance(rng, np.random.Generator):
+            raise InputError("rng", f"expected a numpy.random.Generator (np.random.default_rng(seed)), got "
+                             f"{type(rng).__name__}", rng)
         return rng.uniform(self.lower, self.upper)
 
     # dynamics -------------------------------------------------------------------------------------
     def mass_matrix(self, q) -> np.ndarray:
         """Joint-space inertia matrix M(q), (nv, nv), symmetric positive definite, kg m^2."""
         q = vector("q", q, self.nq)
-        m = pin.crba(self.model, self._data, q).copy()  # Pinocchio fills the upper triangle
+        with self._lock:
+            m = pin.crba(self.model, self._data, q).copy()  # Pinocchio fills the upper triangle
         m[self._lower] = m.T[self._lower]
         return m
 
     def coriolis_matrix(self, q, v) -> np.ndarray:
         """Christoffel Coriolis matrix C(q, v), (nv, nv), N m s/rad: Mdot - 2C is skew-symmetric."""
         q, v = vector("q", q, self.nq), vector("v", v, self.nv)
-        return pin.computeCoriolisMatrix(self.model, self._data, q, v).copy()
+        with self._lock:
+            return pin.computeCoriolisMatrix(self.model, self._data, q, v).copy()
 
     def gravity(self, q) -> np.ndarray:
         """Generalised gravity g(q), (nv,), N m."""
-        return pin.computeGeneralizedGravity(self.model, self._data, vector("q", q, self.nq)).copy()
+        q = vector("q", q, self.nq)
+        with self._lock:
+            return pin.computeGeneralizedGravity(self.model, self._data, q).copy()
 
     def nonlinear_effects(self, q, v) -> np.ndarray:
         """C(q, v) v + g(q), (nv,), N m."""
         q, v = vector("q", q, self.nq), vector("v", v, self.nv)
-        return pin.nonLinearEffects(self.model, self._data, q, v).copy()
+        with self._lock:
+            return pin.nonLinearEffects(self.model, self._data, q, v).copy()
 
     def inverse_dynamics(self, q, v, a) -> np.ndarray:
         """tau = M(q) a + C(q, v) v + g(q), (nv,), N m, by RNEA."""
         q, v, a = vector("q", q, self.nq), vector("v", v, self.nv), vector("a", a, self.nv)
-        return pin.rnea(self.model, self._data, q, v, a).copy()
+        with self._lock:
+            return pin.rnea(self.model, self._data, q, v, a).copy()
 
     def forward_dynamics(self, q, v, tau) -> np.ndarray:
         """Joint acceleration a = M(q)^-1 (tau - C(q, v) v - g(q)), (nv,), rad/s^2, by ABA."""
         q, v, tau = vector("q", q, self.nq), vector("v", v, self.nv), vector("tau", tau, self.nv)
-        return pin.aba(self.model, self._data, q, v, tau).copy()
+        with self._lock:
+            return pin.aba(self.model, self._data, q, v, tau).copy()
 
     def kinetic_energy(self, q, v) -> float:
         """Kinetic energy 1/2 v^T M(q) v, J."""
         q, v = vector("q", q, self.nq), vector("v", v, self.nv)
-        return float(pin.computeKineticEnergy(self.model, self._data, q, v))
+        with self._lock:
+            return float(pin.computeKineticEnergy(self.model, self._data, q, v))
 
     def potential_energy(self, q) -> float:
         """Gravitational potential energy, J (zero at the root frame's origin height)."""
-        return float(pin.computePotentialEnergy(self.model, self._data, vector("q", q, self.nq)))
+        q = vector("q", q, self.nq)
+        with self._lock:
+            return float(pin.computePotentialEnergy(self.model, self._data, q))
 
     # parameters -----------------------------------------------------------------------------------
     @property
@@ -244,7 +299,9 @@ class Hand:
     def regressor(self, q, v, a) -> np.ndarray:
         """Joint torque regressor Y(q, v, a), (nv, 10 nv): ``Y @ parameters() == inverse_dynamics(q, v, a)``."""
         q, v, a = vector("q", q, self.nq), vector("v", v, self.nv), vector("a", a, self.nv)
-        return pin.computeJointTorqueRegressor(self.model, self._data, q, v, a).copy()
+        with self._lock:
+            y = pin.computeJointTorqueRegressor(self.model, self._data, q, v, a).copy()
+        return y if y.ndim == 2 else y.reshape(1, -1)  # Pinocchio returns a one-joint model's (1, 10) as (10,)
 
     def slotine_li_regressor(self, q, v, vr, ar) -> np.ndarray:
         """Slotine-Li regressor, (nv, 10 nv): ``Y @ parameters() == M(q) ar + C(q, v) vr + g(q)``.
@@ -269,12 +326,19 @@ class Hand:
         """Y(q, v, v + r, ar), (nv, 10 nv), unchecked: the Slotine-Li regressor from the filtered error
         r = qr_dot - q_dot (rad/s) the adaptive law already has (its hot path: three vector operations)."""
         half_r = 0.5 * r
-        y = pin.computeJointTorqueRegressor(self.model, self._data_sl, q, v + half_r, ar)  # a fresh copy: ours
-        y -= pin.computeJointTorqueRegressor(self._model_still, self._data_still, q, half_r, self._zero_v)
-        return y
+        v_mid = v + half_r
+        with self._lock:
+            y = pin.computeJointTorqueRegressor(self.model, self._data_sl, q, v_mid, ar)  # a fresh copy: ours
+            y -= pin.computeJointTorqueRegressor(self._model_still, self._data_still, q, half_r, self._zero_v)
+        return y if y.ndim == 2 else y.reshape(1, -1)  # Pinocchio returns a one-joint model's (1, 10) as (10,)
 
     def check_parameters(self, pi) -> list[BodyConsistency]:
-        """Physical consistency of a (10 nv,) parameter vector, one entry per body (pseudo-inertia test)."""
+        """Physical consistency of a (10 nv,) parameter vector, one entry per body (pseudo-inertia test).
+
+        Raises:
+            InputError: `pi` has the wrong shape, a non-finite entry, or entries whose
+                pseudo-inertia overflows (naming the body).
+        """
         return check_consistency(vector("pi", pi, self.n_parameters), self.body_names)
 
     def with_parameters(self, pi, *, check: bool = True) -> "Hand":
@@ -299,52 +363,82 @@ class Hand:
         return Hand(model, self.description)
 
     # kinematics -----------------------------------------------------------------------------------
+    def frame_id(self, frame: str) -> int:
+        """Pinocchio's id of the frame named `frame`: a link's, or a joint's (a link when a link and a
+        joint share the name, as a URDF allows).
+
+        Raises:
+            InputError: `frame` is not a string, or names no link or joint (the message lists the
+                fingertips and some links).
+        """
+        if not isinstance(frame, str):
+            raise InputError("frame", f"expected a link or joint name (a str, e.g. "
+                             f"'{next(iter(self.fingertip_frames.values()))}'), got {type(frame).__name__} "
+                             f"{frame!r}", frame)
+        fid = self._frame_ids.get(frame)
+        if fid is None:
+            raise InputError("frame", f"'{frame}' is not a link or joint of {self.urdf_path}; fingertips: "
+                             f"{_listing(sorted(self.fingertip_frames.values()))}; links: "
+                             f"{_listing(self.description.links)}", frame)
+        return fid
+
     def frame_position(self, q, frame: str) -> np.ndarray:
-        """(3,) position of `frame` in the root frame at `q`, m."""
+        """(3,) position at `q` (nq,) of `frame` (a link or joint name, see :meth:`frame_id`) in the root frame, m.
+
+        Raises:
+            InputError: A bad `q` or `frame`.
+        """
         q = vector("q", q, self.nq)
-        if not self.model.existFrame(frame):
-            raise InputError("frame", f"'{frame}' is not a frame of {self.urdf_path}; fingertips: "
-                             f"{sorted(self.fingertip_frames.values())}", frame)
-        fid = self.model.getFrameId(frame)
-        pin.forwardKinematics(self.model, self._data, q)
-        return pin.updateFramePlacement(self.model, self._data, fid).translation.copy()
+        fid = self.frame_id(frame)
+        with self._lock:
+            pin.forwardKinematics(self.model, self._data, q)
+            return pin.updateFramePlacement(self.model, self._data, fid).translation.copy()
 
     def fingertip_positions(self, q) -> dict[str, np.ndarray]:
         """Digit name to its fingertip position (3,) in the root frame at `q`, m."""
         q = vector("q", q, self.nq)
-        pin.framesForwardKinematics(self.model, self._data, q)
-        return {d: self._data.oMf[self.model.getFrameId(f)].translation.copy()
-                for d, f in self.fingertip_frames.items()}
+        with self._lock:
+            pin.framesForwardKinematics(self.model, self._data, q)
+            return {d: self._data.oMf[k].translation.copy() for d, k in self._fingertip_ids.items()}
 
     # sub-models ----------------------------------------------------------------------------------
     def digit(self, name: str) -> "Hand":
-        """The Hand of one digit alone (the other joints locked at zero), for per-digit queries."""
-        if name not in self.digits:
-            raise InputError("digit", f"'{name}' is not a digit; expected one of {list(self.digits)}", name)
-        if name not in self._digit_hands:
-            keep = {i + 1 for i in self.digits[name]}
-            lock = [i for i in range(1, self.model.njoints) if i not in keep]
-            reduced = pin.buildReducedModel(self.model, lock, np.clip(self.neutral(), self.lower, self.upper))
-            reduced.gravity = self.model.gravity
-            self._digit_hands[name] = Hand(reduced, self.description)
-        return self._digit_hands[name]
-
-    def geometry_model(self, kind: str = "visual") -> pin.GeometryModel:
-        """Pinocchio's ``"visual"`` or ``"collision"`` geometry model, built on first use (meshes are read then).
+        """The Hand of one digit alone (the other joints locked at zero), for per-digit queries.
 
         Raises:
-            URDFError: A mesh the URDF names is missing, unreadable or not a mesh (naming the link and file).
+            InputError: `name` is not one of ``digits``.
+        """
+        if not isinstance(name, str) or name not in self.digits:
+            raise InputError("digit", f"{name!r} is not a digit; expected one of {list(self.digits)}", name)
+        with self._cache_lock:
+            if name not in self._digit_hands:
+                keep = {i + 1 for i in self.digits[name]}
+                lock = [i for i in range(1, self.model.njoints) if i not in keep]
+                reduced = pin.buildReducedModel(self.model, lock, np.clip(self.neutral(), self.lower, self.upper))
+                reduced.gravity = self.model.gravity
+                self._digit_hands[name] = Hand(reduced, self.description)
+            return self._digit_hands[name]
+
+    def geometry_model(self, kind: str = "visual") -> pin.GeometryModel:
+        """Pinocchio's ``"visual"`` or ``"collision"`` geometry model, built on first use.
+
+        The mesh files are parsed then (:func:`load_hand` has checked them already).
+
+        Raises:
+            URDFError: A mesh the URDF names has gone missing or changed into a file that is not a mesh
+                since :func:`load_hand` (naming the link and file).
             InputError: `kind` is neither, or this Hand is a sub-model (:meth:`digit`).
         """
-        if kind not in ("visual", "collision"):
+        if not isinstance(kind, str) or kind not in ("visual", "collision"):
             raise InputError("kind", f"expected 'visual' or 'collision', got {kind!r}", kind)
-        if kind not in self._geometry:
-            movable = sum(j.type in ("revolute", "prismatic") for j in self.description.joints.values())
-            if self.model.njoints - 1 != movable:
-                raise InputError("hand", f"has {self.model.njoints - 1} of the URDF's {movable} joints (a sub-model "
-                                 "such as Hand.digit()); use the whole hand", self)
-            self._geometry[kind] = self._build_geometry(kind)
-        return self._geometry[kind]
+        movable = sum(j.type in ("revolute", "prismatic") for j in self.description.joints.values())
+        if self.model.njoints - 1 != movable:
+            raise InputError("hand", f"has {self.model.njoints - 1} of the URDF's {movable} joints (a sub-model "
+                             "such as Hand.digit()); use the whole hand", self)
+        with self._cache_lock:
+            if kind not in self._geometry:
+                self._geometry[kind] = self._build_geometry(kind)
+            return self._geometry[kind]
 
     def _build_geometry(self, kind: str) -> pin.GeometryModel:
         for mesh in self.description.meshes:
@@ -363,10 +457,8 @@ class Hand:
         gtype = pin.GeometryType.VISUAL if kind == "visual" else pin.GeometryType.COLLISION
         try:
             return pin.buildGeomFromUrdfString(self.model, self.description.xml, gtype)
-        except (RuntimeError, ValueError) as exc:  # e.g. a mesh file assimp cannot parse
-            lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
-            detail = next((line[len("message:"):].strip() for line in lines if line.startswith("message:")),
-                          lines[-1] if lines else type(exc).__name__)
+        except (RuntimeError, ValueError) as exc:  # e.g. a mesh file changed since load_hand checked it
+            detail = loader_message(exc)
             links = [f"link '{m.link}'" for m in self.description.meshes if m.kind == kind and str(m.path) in detail]
             raise URDFError(self.urdf_path, f"Pinocchio could not load the {kind} geometry ({detail})",
                             element=links[0] if links else None) from None
@@ -376,7 +468,12 @@ class Hand:
         return f"Hand({self.urdf_path!r}, nq={self.nq}, digits={{{digits}}})"
 
     def limit_text(self, index: int) -> str:
-        """Joint `index`'s limits for people: degrees for revolute joints, metres for prismatic."""
+        """Joint `index`'s limits for people: degrees for revolute joints, metres for prismatic.
+
+        Raises:
+            InputError: `index` is not an integer in 0..nq-1.
+        """
+        index = self._joint_index(index)
         lo, hi = self.lower[index], self.upper[index]
         if self.joint_types[index] == "revolute":
             return f"[{math.degrees(lo):.1f}, {math.degrees(hi):.1f}] deg"

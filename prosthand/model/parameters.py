@@ -38,6 +38,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = ["PARAMETER_NAMES", "pseudo_inertia", "BodyConsistency", "check_consistency"]
 
 PARAMETER_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
@@ -81,9 +83,23 @@ def check_consistency(pi: np.ndarray, body_names: list[str], *, rel_tol: float =
 
     Returns:
         One :class:`BodyConsistency` per body.
+
+    Raises:
+        InputError: A body's pseudo-inertia is not finite (a non-finite parameter, or one so
+            large, e.g. 1e308, that tr(I)/2 overflows), naming the body and its entries.
     """
     out = []
     for k, name in enumerate(body_names):
-        eig = np.linalg.eigvalsh(pseudo_inertia(pi[10 * k:10 * k + 10]))
+        body = np.asarray(pi[10 * k:10 * k + 10], dtype=float)
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is refused just below
+            j = pseudo_inertia(body)
+        if not np.all(np.isfinite(j)):
+            worst = int(np.argmax(np.where(np.isfinite(body), np.abs(body), np.inf)))
+            raise InputError("pi", f"body '{name}': its pseudo-inertia is not finite (largest entry "
+                             f"pi[{10 * k + worst}] = {PARAMETER_NAMES[worst]} = {body[worst]:.6g}); expected "
+                             "finite parameters of physical size", pi)
+        # Scaled to unit size first: LAPACK's eigensolver squares entries, which overflows from ~1e154.
+        scale = float(np.max(np.abs(j)))
+        eig = np.linalg.eigvalsh(j / scale) * scale if scale > 0 else np.zeros(4)
         out.append(BodyConsistency(name, float(eig[0]), bool(eig[0] > rel_tol * max(abs(eig[-1]), 1e-300))))
     return out

@@ -24,7 +24,15 @@ What is refused, and why:
   exist, a link that is the child of two joints, several root links, no root
   link (a cycle), links not reachable from the root, more than
   :data:`MAX_LINKS` links or joints, no revolute or prismatic joint or more than
-  :data:`MAX_MOVABLE_JOINTS` of them (Pinocchio's memory grows as their cube);
+  :data:`MAX_MOVABLE_JOINTS` of them (Pinocchio's memory grows as their cube),
+  more than :data:`MAX_GEOMETRIES` ``<visual>`` or ``<collision>`` elements
+  (Pinocchio's geometry build takes time quadratic or worse in their number);
+* an element given twice where URDF reads one (a second ``<inertial>`` in a link;
+  ``<origin>``, ``<limit>``, ``<axis>``... in a joint; ``<origin>``, ``<mass>``,
+  ``<inertia>`` in an inertial; ``<origin>``, ``<geometry>``, ``<material>`` in a
+  visual), which other readers would silently ignore; an element whose name differs
+  from a URDF element's only in case (``<Inertial>``: the link would silently be
+  massless);
 * ``continuous``, ``floating`` and ``planar`` joints (Pinocchio gives a
   continuous joint two configuration coordinates, ``cos`` and ``sin``, so q would
   no longer be a vector of angles; write ``revolute`` with explicit limits
@@ -47,6 +55,14 @@ What is refused, and why:
   or above the URDF's folder, or to the subfolder NAME of the URDF's folder;
 * colours that are not four numbers in [0, 1], top-level materials defined twice
   or with neither colour nor texture.
+
+Any other unknown element inside ``<robot>``, ``<link>``, ``<joint>``, ``<inertial>``,
+``<visual>``, ``<collision>`` or ``<material>`` is ignored with one
+:class:`~prosthand.errors.URDFWarning` per file that lists them, except the known
+extensions, ignored silently: ``<gazebo>``, ``<transmission>``, ``<ros2_control>`` and
+``<sensor>`` in the robot, ``<contact>`` (PyBullet) in a link, ``<material>`` and
+``<verbose>`` in a collision, and elements of an XML namespace (e.g. ``drake:``) other
+than xacro's (an unexpanded xacro file).
 
 What is kept for Pinocchio: the robot's name; top-level materials; links with
 their inertial, visuals (origin, geometry, material) and collisions; joints with
@@ -73,13 +89,17 @@ import numpy as np
 from ..errors import URDFError, URDFWarning
 
 __all__ = ["URDFDescription", "LinkSpec", "JointSpec", "MeshSpec", "read_urdf", "parse_urdf",
-           "MAX_BYTES", "MAX_LINKS", "MAX_MOVABLE_JOINTS", "MAX_MAGNITUDE"]
+           "MAX_BYTES", "MAX_LINKS", "MAX_MOVABLE_JOINTS", "MAX_MAGNITUDE", "MAX_GEOMETRIES"]
 
 MAX_BYTES = 4_000_000  # larger URDFs are refused unparsed (common robots take < 0.3 MB; 4 MB parse in < 0.5 s)
 MAX_LINKS = 1000  # more links (or joints) are refused (Pinocchio's parser recurses once per link)
 # More revolute/prismatic joints are refused: a pin.Data holds O(nv^3) numbers (400 joints in
 # a chain take 4 GB and seconds to allocate); a hand has 14 to 30, a humanoid about 60.
 MAX_MOVABLE_JOINTS = 100
+# More <visual> (or <collision>) elements are refused: Pinocchio's geometry build checks each new
+# name against all before it, in time quadratic or worse (boxes in one link: 1000 take 0.5 s, 2000
+# take 4 s, 4000 take 37 s); a robot has tens, a detailed humanoid a few hundred.
+MAX_GEOMETRIES = 1000
 MOVABLE = ("revolute", "prismatic")
 _REL_TOL = 1e-12  # relative tolerance of the inertia checks
 # A plain decimal number, as the URDF specification and C++'s strtod agree on it.
@@ -88,6 +108,21 @@ _NON_FINITE = re.compile(r"\s*[+-]?(?:nan|inf|infinity)\s*", re.IGNORECASE)
 _PACKAGE = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]{0,254}")
 _VERSION = re.compile(r"1\.[0-2]")
 _SHOW = 60  # characters of a value shown in a message
+_UNKNOWN_LISTED = 5  # unknown elements named in the warning before "..."
+# The children of each URDF element: (URDF's own, those of them read only once, extensions that other
+# tools read and prosthand ignores silently). Other children are ignored with a URDFWarning.
+_JOINT_CHILDREN = frozenset({"parent", "child", "origin", "axis", "limit", "dynamics", "calibration", "mimic",
+                             "safety_controller"})
+_CHILDREN: dict[str, tuple[frozenset[str], frozenset[str], frozenset[str]]] = {
+    "robot": (frozenset({"link", "joint", "material"}), frozenset(),
+              frozenset({"gazebo", "transmission", "ros2_control", "sensor"})),
+    "link": (frozenset({"inertial", "visual", "collision"}), frozenset({"inertial"}), frozenset({"contact"})),
+    "joint": (_JOINT_CHILDREN, _JOINT_CHILDREN, frozenset()),
+    "inertial": (frozenset({"origin", "mass", "inertia"}),) * 2 + (frozenset(),),
+    "visual": (frozenset({"origin", "geometry", "material"}),) * 2 + (frozenset(),),
+    "collision": (frozenset({"origin", "geometry"}),) * 2 + (frozenset({"material", "verbose"}),),
+    "material": (frozenset({"color", "texture"}),) * 2 + (frozenset(),),
+}
 # Larger magnitudes are refused: no robot has them, and their squares and products (m l^2,
 # |x|^2 in a norm) would overflow to inf in the dynamics.
 MAX_MAGNITUDE = 1e20
@@ -100,7 +135,8 @@ class MeshSpec:
     Attributes:
         link: The owning link's name.
         filename: The filename as written in the URDF.
-        path: The resolved absolute path (it may not exist; checked when geometry is built).
+        path: The resolved absolute path (it may not exist: :func:`~prosthand.model.load_hand` checks the
+            file, see :mod:`prosthand.model.meshes`).
         kind: ``"visual"`` or ``"collision"``.
     """
 
@@ -273,9 +309,31 @@ class _Reader:
         self.materials: set[str] = set()
         self.undefined_materials: dict[str, list[str]] = {}  # name -> the visuals that use it
         self.inline_materials: dict[str, ET.Element] = {}  # name -> its first definition inside a visual
+        self.unknown: list[str] = []  # "<tag> in where" of every unknown element, in file order
 
     def fail(self, element: str | None, message: str, value=None):
         raise URDFError(self.path, message, element=element, value=value)
+
+    def check_children(self, el: ET.Element, where: str) -> None:
+        """Refuse a repeated single element or a miscased URDF element among `el`'s children; note unknown ones."""
+        own, single, extensions = _CHILDREN[el.tag]
+        counts: dict[str, int] = {}
+        for child in el:
+            tag = child.tag
+            counts[tag] = counts.get(tag, 0) + 1
+            if tag in own or tag in extensions:
+                continue
+            if tag.startswith("{") and "xacro" not in tag:  # a namespaced extension (drake:, ...)
+                continue
+            near = next((t for t in sorted(own) if t.lower() == tag.lower()), None)
+            if near is not None:
+                self.fail(where, f"<{_show(tag)}> is not a URDF element (element names are case-sensitive); did "
+                          f"you mean <{near}>?", tag)
+            self.unknown.append(f"<{_show(tag)}> in {where}")
+        for tag in sorted(single):
+            if counts.get(tag, 0) > 1:
+                self.fail(where, f"has {counts[tag]} <{tag}> elements; expected at most one (other URDF readers "
+                          "silently use the first)", tag)
 
     # numbers ---------------------------------------------------------------------------------
     def parse_number(self, text: str, shown: str, where: str) -> float:
@@ -331,6 +389,7 @@ class _Reader:
             self.fail("<robot>", f"version=\"{_show(version)}\" is not a URDF version prosthand reads "
                       "(1.0 to 1.2)", version)
         out = ET.Element("robot", name=name)
+        self.check_children(root, "<robot>")
         for el in root.findall("material"):
             self.top_material(el, out)
         # A material given a colour inside one visual may be named by others (urdfdom makes it global).
@@ -343,6 +402,11 @@ class _Reader:
         for what, found in (("links", link_elements), ("joints", joint_elements)):
             if len(found) > MAX_LINKS:
                 self.fail("<robot>", f"has {len(found)} {what}; more than {MAX_LINKS} are refused", len(found))
+        for kind in ("visual", "collision"):
+            count = len(root.findall(f"link/{kind}"))
+            if count > MAX_GEOMETRIES:
+                self.fail("<robot>", f"has {count} <{kind}> elements; more than {MAX_GEOMETRIES} are refused "
+                          "(Pinocchio's geometry build takes time quadratic or worse in their number)", count)
         links: dict[str, LinkSpec] = {}
         for el in link_elements:
             link = self.link(el, out)
@@ -369,6 +433,11 @@ class _Reader:
             count = sum(map(len, self.undefined_materials.values()))
             message = f"material(s) {names} are defined nowhere in the file; {count} visual(s) have no colour"
             warnings.warn(URDFWarning(f"{self.path}: {message}"), stacklevel=5)  # load_hand's caller
+        if self.unknown:
+            listed = ", ".join(self.unknown[:_UNKNOWN_LISTED])
+            more = f" and {len(self.unknown) - _UNKNOWN_LISTED} more" if len(self.unknown) > _UNKNOWN_LISTED else ""
+            warnings.warn(URDFWarning(f"{self.path}: {len(self.unknown)} element(s) that are not part of URDF are "
+                                      f"ignored: {listed}{more}"), stacklevel=5)
         return URDFDescription(self.path, ET.tostring(out, encoding="unicode"), name, links, joints,
                                root_link, tuple(self.meshes))
 
@@ -394,6 +463,7 @@ class _Reader:
         where = f"material '{_show(name)}'"
         if name in self.materials:
             self.fail(where, "is defined twice (material names must be unique)", name)
+        self.check_children(el, where)
         material = ET.Element("material", name=name)
         if not self.colour_and_texture(el, where, material):
             self.fail(where, "needs a <color rgba=...> or a <texture filename=...>", name)
@@ -402,6 +472,7 @@ class _Reader:
 
     def visual_material(self, el: ET.Element, where: str, out: ET.Element) -> None:
         name = el.get("name", "")  # may be empty when the colour is given inline
+        self.check_children(el, f"{where} material '{_show(name)}'")
         material = ET.Element("material", name=name)
         if self.colour_and_texture(el, f"{where} material '{_show(name)}'", material) or name in self.materials:
             out.append(material)
@@ -415,6 +486,7 @@ class _Reader:
     def link(self, el: ET.Element, out: ET.Element) -> LinkSpec:
         name = self.name(el, "<link>")
         where = f"link '{_show(name)}'"
+        self.check_children(el, where)
         out_link = ET.SubElement(out, "link", name=name)
         spec = self.inertial(el.find("inertial"), name, f"{where} inertial", out_link)
         for kind in ("visual", "collision"):
@@ -426,6 +498,7 @@ class _Reader:
         massless = LinkSpec(name, 0.0, np.zeros(3), np.zeros((3, 3)), np.eye(3))
         if inertial is None:
             return massless
+        self.check_children(inertial, where)
         out = ET.Element("inertial")
         xyz, rpy = self.origin(inertial, where, out)
         mass_el = inertial.find("mass")
@@ -472,6 +545,7 @@ class _Reader:
 
     # geometry --------------------------------------------------------------------------------
     def geometry_element(self, el: ET.Element, link: str, kind: str, where: str, out_link: ET.Element) -> None:
+        self.check_children(el, where)
         out = ET.SubElement(out_link, kind)
         if el.get("name"):
             out.set("name", el.get("name"))
@@ -542,6 +616,7 @@ class _Reader:
     def joint(self, el: ET.Element, links: dict[str, LinkSpec], out: ET.Element) -> JointSpec:
         name = self.name(el, "<joint>")
         where = f"joint '{_show(name)}'"
+        self.check_children(el, where)
         jtype = el.get("type")
         if jtype == "continuous":
             self.fail(where, "type 'continuous' is refused: Pinocchio represents it by (cos q, sin q), so the "
