@@ -120,4 +120,5 @@ class OutputError(ProsthandError, OSError):
 
 
 class URDFWarning(UserWarning):
-    """A URDF accepted on request despite a physical inconsistency (``lenient_inertia=True``)."""
+    """A URDF accepted with a remark: a physical inconsistency accepted on request (``lenient_inertia=True``),
+    or elements prosthand does not know (listed once per file; the URDF's known extensions are silent)."""
