@@ -63,7 +63,10 @@ from pathlib import Path
 from typing import Any
 
 from .control import DEFAULT_GAMMA_INV, DEFAULT_KD, DEFAULT_LAMBDA
+from .control.base import check_gain
+from ._reading import expect_type, read_regular
 from .errors import ConfigError
+from .planning import PaperScenario
 from .simulation import Disturbance, Perturbation, PlantOptions, SimulationOptions
 
 if sys.version_info >= (3, 11):
@@ -71,21 +74,36 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["GainsConfig", "SimulateConfig", "load_config", "CONTROLLERS", "PARAMS"]
+__all__ = ["GainsConfig", "SimulateConfig", "load_config", "CONTROLLERS", "PARAMS", "MAX_CONFIG_BYTES"]
 
 CONTROLLERS = ("adaptive", "computed-torque", "pd")
 PARAMS = ("standard", "base")
+MAX_CONFIG_BYTES = 1_000_000
+"""Largest configuration file read, bytes (one that sets every key is a few kB: a million is no configuration)."""
 
 
 @dataclass(frozen=True)
 class GainsConfig:
-    """Gains as configured (numbers or per-joint / per-parameter lists; checked when the law is built)."""
+    """Gains as configured: numbers or per-joint / per-parameter lists (Gamma_inv also a matrix).
+
+    Each entry is checked here (finite, positive, at most :data:`prosthand.control.base.MAX_GAIN`);
+    the lengths when the law is built for a hand.
+
+    Raises:
+        ConfigError: A gain of the wrong type or out of range, named ``gains.<name>``.
+    """
 
     Lambda: Any = DEFAULT_LAMBDA
     KD: Any = DEFAULT_KD
     Gamma_inv: Any = DEFAULT_GAMMA_INV
     Kp: Any = None
     Kv: Any = None
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if value is not None or f.name in ("Lambda", "KD", "Gamma_inv"):
+                check_gain(f"gains.{f.name}", value, matrix=f.name == "Gamma_inv")
 
 
 @dataclass(frozen=True)
@@ -109,6 +127,13 @@ class SimulateConfig:
     simulation: SimulationOptions = field(default_factory=SimulationOptions)
 
     def __post_init__(self) -> None:
+        for key, value, cls in (("gains", self.gains, GainsConfig), ("plan", self.plan, Mapping),
+                                ("plant", self.plant, PlantOptions),
+                                ("simulation", self.simulation, SimulationOptions)):
+            expect_type(key, value, cls, f"a {cls.__name__}", ConfigError)
+        times = {key: self.plan[key] for key in ("t0", "tf") if key in self.plan}
+        if times:  # checked now (the digit tables need the hand: prosthand.experiment.build_plan)
+            PaperScenario.from_dict(times)
         if self.controller not in CONTROLLERS:
             raise ConfigError("controller", f"expected one of {', '.join(CONTROLLERS)}", self.controller)
         if self.params not in PARAMS:
@@ -116,7 +141,13 @@ class SimulateConfig:
 
     def with_options(self, **changes: Any) -> "SimulateConfig":
         """A copy with command-line overrides (None values are ignored): controller, params,
-        duration, seed, mass_scale."""
+        duration (s), seed, mass_scale (a number or digit/body name -> number).
+
+        Raises:
+            ConfigError: An unknown option, or a value out of its range (checked as in a file:
+                e.g. ``simulation.duration`` within its bounds, ``plant.mass_scale`` within
+                [MIN_SCALE, MAX_SCALE] of :mod:`prosthand.simulation.plant`).
+        """
         out = self
         for key, value in changes.items():
             if value is None:
@@ -168,7 +199,16 @@ def _scale(key: str, value: Any) -> Any:
 
 
 def from_dict(data: Mapping[str, Any], *, source: str = "<dict>") -> SimulateConfig:
-    """A :class:`SimulateConfig` from TOML-shaped data (keys as in the module docstring)."""
+    """A :class:`SimulateConfig` from TOML-shaped data (keys as in the module docstring).
+
+    Args:
+        data: The tables, as ``tomllib`` reads them. source: Where they came from, for messages.
+
+    Raises:
+        ConfigError: An unknown key, or a value of the wrong type or out of its range (named by key).
+    """
+    if not isinstance(data, Mapping):
+        raise ConfigError(source, f"expected a table of settings, got {type(data).__name__}", data)
     top = _table("", data, ("controller", "params", "gains", "plan", "plant", "simulation"))
     default = SimulateConfig()
     gains = GainsConfig(**_table("gains", top.get("gains", {}), tuple(f.name for f in fields(GainsConfig))))
@@ -181,9 +221,7 @@ def from_dict(data: Mapping[str, Any], *, source: str = "<dict>") -> SimulateCon
     torque_limit = plant_t.get("torque_limit", False)
     if not isinstance(torque_limit, bool):
         raise ConfigError("plant.torque_limit", "expected true or false", torque_limit)
-    noise = {k: _number(f"plant.{k}", plant_t.get(k, 0.0)) for k in ("noise_q", "noise_v")}
-    if min(noise.values()) < 0:
-        raise ConfigError("plant.noise", "standard deviations must be >= 0", noise)
+    noise = {k: _number(f"plant.{k}", plant_t.get(k, 0.0)) for k in ("noise_q", "noise_v")}  # ranges: PlantOptions
     plant = PlantOptions(perturbation=pert, disturbance=Disturbance(**dist_t), torque_limit=torque_limit, **noise)
     sim_t = _table("simulation", top.get("simulation", {}), tuple(f.name for f in fields(SimulationOptions)))
     simulation = replace(default.simulation, **sim_t)
@@ -201,15 +239,25 @@ def from_dict(data: Mapping[str, Any], *, source: str = "<dict>") -> SimulateCon
 def load_config(path: str | Path | None) -> SimulateConfig:
     """Read a TOML configuration file (``None``: the defaults).
 
+    Only a regular file of at most :data:`MAX_CONFIG_BYTES` is read (a FIFO, a device or a folder
+    is refused without blocking; see :mod:`prosthand._reading`).
+
     Raises:
-        ConfigError: Unreadable file, TOML syntax error, unknown key or invalid value.
+        ConfigError: Not a path, not a regular file, too large, unreadable, not UTF-8, TOML syntax
+            error, unknown key or invalid value.
     """
     if path is None:
         return SimulateConfig()
+
+    def bad(message: str) -> ConfigError:
+        return ConfigError(str(path), message, str(path))
+
+    data = read_regular(path, MAX_CONFIG_BYTES, bad, what="configurations")
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(str(path), f"cannot read the configuration ({exc})", str(path)) from None
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise bad(f"cannot read the configuration (byte 0x{data[exc.start:exc.start + 1].hex()} at offset "
+                  f"{exc.start} is not UTF-8)") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -27,7 +27,8 @@ import numpy as np
 from .config import SimulateConfig
 from .control import AdaptiveController, ComputedTorqueController, Controller, Gains, PDController
 from .control.base import _positive
-from .errors import ChainError, ConfigError, URDFError
+from ._reading import expect_type
+from .errors import ChainError, ConfigError, InputError, URDFError
 from .model import Hand, default_urdf_path
 from .planning import PAPER, JointCubicPlan, JointPlan, PaperScenario, paper_plan
 from .simulation import SimulationResult, perturbed_hand, simulate
@@ -57,7 +58,20 @@ def build_plan(hand: Hand, config: SimulateConfig) -> tuple[JointPlan, str]:
 
     The joint-space cubic goes from 25 % to 75 % of every joint's range over the
     plan's [t0, tf] (inside the limits by construction); the plant starts at its start.
+    It takes only ``plan.t0`` and ``plan.tf``: digit tables are refused on such a hand.
+
+    Raises:
+        InputError: `hand` is not a Hand or `config` not a SimulateConfig.
+        ConfigError: A ``[plan]`` key that is neither t0, tf nor a digit of `hand` (``plan.pinky``),
+            or digit tables on a hand that gets the joint-space cubic; a bad plan value.
+        WorkspaceError: A target of the paper's plan out of reach.
     """
+    _check_arguments(hand, config)
+    digits = [key for key in config.plan if key not in ("t0", "tf")]
+    unknown = [key for key in digits if key not in hand.digits]
+    if unknown:  # before the tables are read: a typo is named as such, not as its missing keys
+        raise ConfigError(f"plan.{unknown[0]}", f"unknown key; expected t0, tf or a digit of {hand.urdf_path} "
+                          f"({', '.join(hand.digits)})", unknown[0])
     scenario = PaperScenario.from_dict(config.plan, base=PAPER) if config.plan else PAPER
     if set(scenario.digits) <= set(hand.digits):
         try:
@@ -65,13 +79,27 @@ def build_plan(hand: Hand, config: SimulateConfig) -> tuple[JointPlan, str]:
         except ChainError:
             if config.plan:
                 raise
+    if digits:
+        missing = [d for d in PAPER.digits if d not in hand.digits]
+        reason = (f"it lacks the paper's digit(s) {', '.join(missing)}" if missing
+                  else "its digits are not planar chains")
+        raise ConfigError(f"plan.{digits[0]}", f"digit targets need the paper's task-space plan, and {hand.urdf_path} "
+                          f"gets a joint-space cubic instead ({reason}), which takes only plan.t0 and plan.tf",
+                          digits[0])
     lo, hi = hand.lower, hand.upper
     return JointCubicPlan(hand.joint_names, lo + 0.25 * (hi - lo), lo + 0.75 * (hi - lo),
                           scenario.t0, scenario.tf), "joint-cubic"
 
 
 def build_controller(hand: Hand, config: SimulateConfig) -> Controller:
-    """The configured law on `hand` (the adaptive law uses only its structure)."""
+    """The configured law on `hand` (the adaptive law uses only its structure).
+
+    Raises:
+        InputError: `hand` is not a Hand or `config` not a SimulateConfig.
+        ConfigError: A gain of the wrong length or out of range, or base parameters on a hand
+            without planar chains.
+    """
+    _check_arguments(hand, config)
     g = config.gains
     if config.controller == "pd":  # default: the adaptive law's feedback K_D r without its model
         kd = _positive("gains.KD", g.KD, hand.nv)
@@ -113,10 +141,19 @@ def run(hand: Hand, config: SimulateConfig = SimulateConfig(), *,
         progress: Callable[[float], None] | None = None) -> Outcome:
     """Build the plant, plan and controller of `config` on `hand` and simulate.
 
+    Args:
+        hand: The model (``prosthand.load_hand()``). config: What to run (``load_config(path)``).
+        progress: Called with the completed fraction (0..1) about a hundred times.
+
     Raises:
+        InputError: `hand` is not a Hand, `config` not a SimulateConfig or `progress` not callable.
         ConfigError: An invalid option for this hand. SimulationError: the run failed
             (its ``partial`` holds the results so far).
     """
+    _check_arguments(hand, config)
+    if progress is not None and not callable(progress):
+        raise InputError("progress", f"expected a function of the completed fraction, got {type(progress).__name__}",
+                         progress)
     plant = perturbed_hand(hand, config.plant.perturbation)
     plan, scenario = build_plan(hand, config)
     # The adaptive law gets the URDF's structure (it never reads its values); the
@@ -131,6 +168,12 @@ def run(hand: Hand, config: SimulateConfig = SimulateConfig(), *,
                 "true_state": true_state}
     result = simulate(plant, controller, plan, options, config.plant, progress=progress, metadata=metadata)
     return Outcome(result, plan, scenario, plant, controller)
+
+
+def _check_arguments(hand: Hand, config: SimulateConfig) -> None:
+    expect_type("hand", hand, Hand, "a prosthand.Hand (prosthand.load_hand())")
+    expect_type("config", config, SimulateConfig, "a SimulateConfig (prosthand.config.load_config(path), or "
+                "SimulateConfig() for the paper's scenario)")
 
 
 def _urdf_record(hand: Hand) -> str:
@@ -163,7 +206,12 @@ def identifiable_estimates(result: SimulationResult, hand: Hand) -> tuple[list[s
     Returns:
         (names, history (N, k), true (k,)), or ``None`` when nothing was estimated or
         the hand has no planar closed form (e.g. the Allegro hand).
+
+    Raises:
+        InputError: `result` is not a SimulationResult or `hand` not a Hand.
     """
+    expect_type("result", result, SimulationResult, "a SimulationResult (run(hand, config).result)")
+    expect_type("hand", hand, Hand, "a prosthand.Hand (prosthand.load_hand())")
     if result.state.size == 0 or result.true_state.size == 0:
         return None
     from .dynamics import ClosedFormHand

@@ -53,15 +53,31 @@ import numpy as np
 
 from . import kinematics as kin
 from ._arrays import vector
+from ._reading import expect_type
 from .dynamics.chain import planar_chains
 from .errors import ConfigError, InputError, WorkspaceError
 from .model import Hand
 
-__all__ = ["Cubic", "cubic", "DigitTarget", "PaperScenario", "PAPER", "LimitViolation", "JointPlan",
-           "TaskSpacePlan", "JointCubicPlan", "paper_plan"]
+__all__ = ["Cubic", "cubic", "DigitTarget", "PaperScenario", "PAPER", "MAX_TIME", "MIN_SPAN", "LimitViolation",
+           "JointPlan", "TaskSpacePlan", "JointCubicPlan", "paper_plan"]
 
 _LIMIT_TOL = 1e-12  # rad: excursions beyond a limit smaller than this are round-off, not violations
 _SINGULAR = 1e-6  # |sin beta| below this on a plan: the task Jacobian is (nearly) singular
+
+MAX_TIME = 1e5
+"""Largest |t0|, |tf| and tf - t0 of a plan, s (about 28 hours; the simulator's longest run too)."""
+MIN_SPAN = 1e-6
+"""Shortest tf - t0 of a plan, s: the accelerations divide by its square."""
+
+
+def _times_problem(t0: float, tf: float) -> str | None:
+    """What is wrong with the times (t0, tf) of a plan, or None."""
+    if not (math.isfinite(t0) and math.isfinite(tf) and tf > t0):
+        return f"expected finite times with t0 < tf, got t0={t0}, tf={tf}"
+    if max(abs(t0), abs(tf)) > MAX_TIME or not MIN_SPAN <= tf - t0 <= MAX_TIME:
+        return (f"t0={t0:g}, tf={tf:g} s: expected times within +-{MAX_TIME:g} s and a duration tf - t0 in "
+                f"[{MIN_SPAN:g}, {MAX_TIME:g}] s")
+    return None
 
 
 # ------------------------------------------------------------------------------------------------
@@ -120,15 +136,19 @@ def cubic(t0: float, tf: float, p0, v0, pf, vf) -> Cubic:
     """The cubics through (t0, p0, v0) and (tf, pf, vf), solved from T Omega = Phi (eqs. 4-7).
 
     Args:
-        t0, tf: Times, s, with t0 < tf.
+        t0, tf: Times, s, with t0 < tf, both within +-MAX_TIME and tf - t0 in [MIN_SPAN, MAX_TIME].
         p0, v0, pf, vf: Scalars or (m,) arrays of positions and velocities (per s).
 
     Raises:
-        InputError: Non-finite values, mismatched shapes or t0 >= tf.
+        InputError: Non-finite values, mismatched shapes, or times out of range or t0 >= tf.
     """
-    t0, tf = float(t0), float(tf)
-    if not (math.isfinite(t0) and math.isfinite(tf) and tf > t0):
-        raise InputError("tf", f"expected finite times with t0 < tf, got t0={t0}, tf={tf}", (t0, tf))
+    try:
+        t0, tf = float(t0), float(tf)
+    except (TypeError, ValueError):
+        raise InputError("tf", f"expected numbers for t0 and tf, got {t0!r} and {tf!r}", (t0, tf)) from None
+    problem = _times_problem(t0, tf)
+    if problem:
+        raise InputError("tf", problem, (t0, tf))
     p0a = np.atleast_1d(np.asarray(p0, dtype=float))
     m = p0a.size
     p0a = vector("p0", p0a, m)
@@ -254,9 +274,14 @@ class PaperScenario:
     digits: Mapping[str, DigitTarget]
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.t0) and math.isfinite(self.tf) and self.tf > self.t0):
-            raise ConfigError("plan.tf", f"expected finite times with t0 < tf, got t0={self.t0}, tf={self.tf}",
-                              self.tf)
+        for key in ("t0", "tf"):
+            _number(f"plan.{key}", getattr(self, key))
+        problem = _times_problem(self.t0, self.tf)
+        if problem:
+            key = "plan.t0" if abs(self.t0) > MAX_TIME else "plan.tf"
+            raise ConfigError(key, problem, getattr(self, key[5:]))
+        if not isinstance(self.digits, Mapping) or not all(isinstance(d, DigitTarget) for d in self.digits.values()):
+            raise ConfigError("plan", "expected digit names mapped to DigitTargets", self.digits)
         object.__setattr__(self, "digits", MappingProxyType(dict(self.digits)))
 
     @classmethod
@@ -361,8 +386,9 @@ class JointPlan(abc.ABC):
         bisection between samples. Limits come from `hand` by joint name.
 
         Raises:
-            InputError: A plan joint is not a joint of `hand`, or `samples` < 2.
+            InputError: `hand` is not a Hand, a plan joint is not a joint of `hand`, or `samples` < 2.
         """
+        expect_type("hand", hand, Hand, "a prosthand.Hand (prosthand.load_hand())")
         if not isinstance(samples, int) or samples < 2:
             raise InputError("samples", f"expected an integer >= 2, got {samples!r}", samples)
         missing = [j for j in self.joint_names if j not in hand.joint_names]
@@ -404,7 +430,9 @@ class JointPlan(abc.ABC):
 
 def _bisect(beyond, t_in: float, t_out: float, tol: float = 1e-9) -> float:
     """The time between t_in (not beyond) and t_out (beyond) where the plan crosses the limit."""
-    while abs(t_out - t_in) > tol:
+    for _ in range(200):  # ends at `tol` long before; the bound for when the times' round-off exceeds it
+        if abs(t_out - t_in) <= tol:
+            break
         mid = 0.5 * (t_in + t_out)
         if beyond(mid):
             t_out = mid
@@ -516,8 +544,11 @@ def paper_plan(hand: Hand, scenario: PaperScenario = PAPER) -> TaskSpacePlan:
     """The joint references of `scenario` (default: the paper's Table 1) on `hand`.
 
     Raises:
+        InputError: `hand` is not a Hand or `scenario` not a PaperScenario.
         ConfigError: The scenario's digits do not match the hand's, or a task dimension is wrong.
         WorkspaceError: A target on the path is out of reach, or the path crosses a singular posture.
         ChainError: A digit is not a planar chain.
     """
+    expect_type("hand", hand, Hand, "a prosthand.Hand (prosthand.load_hand())")
+    expect_type("scenario", scenario, PaperScenario, "a PaperScenario (e.g. PaperScenario.from_dict(table))")
     return TaskSpacePlan(hand, scenario)

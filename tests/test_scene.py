@@ -306,8 +306,8 @@ def test_allegro_colours_follow_its_materials(tmp_path, allegro):
 
 
 def test_missing_mesh_names_link_and_file(mesh_urdf, tmp_path):
-    (tmp_path / "tetra.obj").unlink()
     hand = prosthand.load_hand(mesh_urdf)
+    (tmp_path / "tetra.obj").unlink()  # after load_hand, which refuses a missing mesh itself
     out = tmp_path / "out.html"
     with pytest.raises(URDFError, match=r"link 'arm'.*tetra\.obj.*missing") as info:
         export_scene(hand, out)
@@ -316,8 +316,8 @@ def test_missing_mesh_names_link_and_file(mesh_urdf, tmp_path):
 
 
 def test_unreadable_mesh_names_link_and_file(mesh_urdf, tmp_path):
-    (tmp_path / "tetra.ply").write_bytes(b"\x00garbage" * 10)
     hand = prosthand.load_hand(mesh_urdf)
+    (tmp_path / "tetra.ply").write_bytes(b"\x00garbage" * 10)  # after load_hand, which refuses it itself
     with pytest.raises(URDFError, match=r"link 'arm'.*tetra\.ply"):
         export_scene(hand, tmp_path / "out.html")
     assert not (tmp_path / "out.html").exists()
@@ -601,9 +601,7 @@ def test_cli_bad_results(tmp_path, hand, capsys, case, message):
 @pytest.mark.parametrize("args, message", [
     (["--q", "1", "2"], "--q: got 2 value.*expected 14, one per joint in this order: index_mcp"),
     (["--q", *["0"] * 13, "5"], r"thumb_ip' = 5 deg is outside its limits \[-80.0, 0.0\] deg"),
-    (["--q", *["0"] * 13, "nan"], "q: entry 13 is nan"),
     (["--out", "/proc/no/such/folder/x.html"], "does not exist"),
-    (["--fps", "0", "--q", *["0"] * 14], "fps"),
 ])
 def test_cli_bad_input(tmp_path, capsys, args, message):
     out = [] if "--out" in args else ["--out", str(tmp_path / "x.html")]
@@ -611,6 +609,16 @@ def test_cli_bad_input(tmp_path, capsys, args, message):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and re.search(message, err)
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--q", *["0"] * 13, "nan"], "argument --q: expected a decimal number"),
+    (["--fps", "0", "--q", *["0"] * 14], "argument --fps: expected a positive number"),
+])
+def test_cli_numbers_are_checked_by_the_parser(tmp_path, capsys, args, message):
+    with pytest.raises(SystemExit) as info:
+        main(["scene", *args, "--out", str(tmp_path / "x.html")])
+    assert info.value.code == 2 and message in capsys.readouterr().err and list(tmp_path.iterdir()) == []
 
 
 def test_cli_q_and_from_exclude_each_other(tmp_path, capsys):

@@ -11,62 +11,67 @@ from __future__ import annotations
 import argparse
 import math
 import time
-import zipfile
-import zlib
 from pathlib import Path
 
 import numpy as np
 
+from .._files import output_file
+from .._reading import read_npz
 from ..errors import InputError
 from ..model import Hand, load_hand
 
 
 def add_parser(sub) -> None:
-    from . import add_urdf_options
+    from . import add_urdf_options, number, positive_number
 
     p = sub.add_parser("scene", help="write the hand (pose or simulated motion) as a self-contained HTML file",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_urdf_options(p)
     shown = p.add_mutually_exclusive_group()
-    shown.add_argument("--q", nargs="+", type=float, metavar="DEG",
+    shown.add_argument("--q", nargs="+", type=number, metavar="DEG",
                        help="a static pose: one angle per joint in degrees (metres for prismatic joints), in the "
                             "order `prosthand info` lists the joints (default: zeros)")
     shown.add_argument("--from", dest="results", metavar="RESULTS.npz",
                        help="animate the results of `prosthand simulate` (keys t, q, joint_names, urdf); their URDF "
                             "is used unless --urdf is given")
-    p.add_argument("--out", default="hand.html", metavar="PATH", help="the HTML file to write (default: hand.html)")
-    p.add_argument("--fps", type=float, default=30.0, help="animation frames per second (default: 30)")
+    p.add_argument("--out", default="hand.html", metavar="PATH",
+                   help="the HTML file to write (default: hand.html); an existing regular file is replaced, a link "
+                        "or a device never")
+    p.add_argument("--fps", type=positive_number, default=30.0, help="animation frames per second (default: 30)")
     p.set_defaults(func=run)
+
+
+MAX_RESULTS_BYTES = 2**30
+"""Largest results file ``--from`` reads, bytes (a 20 s run writes 1-3 MB; ``prosthand simulate`` caps a
+run's result arrays at :data:`prosthand.simulation.simulator.MAX_ARRAY_BYTES`, 1 GiB, so anything it
+writes fits)."""
+MAX_RESULTS_INFLATED = 2 * MAX_RESULTS_BYTES
+"""Budget on the arrays' uncompressed sizes in a results file, bytes (each and in total)."""
 
 
 def read_results(path: str) -> tuple[np.ndarray, np.ndarray, list[str], str]:
     """The trajectory in a simulator's ``.npz``: t (N,) s, q (N, nq) rad, joint names, URDF path.
 
+    The file is checked before anything is loaded (:func:`prosthand._reading.read_npz`): a regular
+    file of at most :data:`MAX_RESULTS_BYTES`, ``NAME.npy`` members only, their declared sizes under
+    :data:`MAX_RESULTS_INFLATED`, each ``.npy`` header consistent with its member's size, no pickles.
+
     Raises:
-        InputError: The file is missing, not an ``.npz`` of plain arrays, or lacks a key or has
-            one of the wrong shape or type (the message names the file and the key).
+        InputError: The path is not a regular file, too large, not an ``.npz`` of plain arrays (a
+            truncated or corrupt zip, an odd member, a zip bomb), or lacks a key or has one of the
+            wrong shape or type (the message names the file and the key or member).
     """
     def bad(message: str) -> InputError:
-        return InputError(path, message, path)
+        return InputError(str(path), message, path)
 
-    try:
-        with open(path, "rb") as stream:  # opened here so that it is closed whatever np.load does
-            if stream.read(4) != b"PK\x03\x04":  # np.load would take other files for pickles or .npy
-                raise bad("is not an .npz file (it does not start with the zip signature)")
-            stream.seek(0)
-            with np.load(stream, allow_pickle=False) as archive:
-                missing = [key for key in ("t", "q", "joint_names") if key not in archive.files]
-                if missing:
-                    raise bad(f"lacks the key(s) {', '.join(missing)}; expected the results of `prosthand simulate` "
-                              f"(keys t, q, joint_names, urdf), found {sorted(archive.files)}")
-                t, q, names = archive["t"], archive["q"], archive["joint_names"]
-                urdf = archive["urdf"] if "urdf" in archive.files else np.array("")
-    except InputError:
-        raise
-    except OSError as exc:
-        raise bad(f"cannot be read ({exc.strerror or exc})") from None
-    except (ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
-        raise bad(f"is not a readable .npz of plain arrays ({exc})") from None
+    archive = read_npz(path, ("t", "q", "joint_names", "urdf"), max_bytes=MAX_RESULTS_BYTES,
+                       max_inflated=MAX_RESULTS_INFLATED, fail=bad, what="results files")
+    missing = [key for key in ("t", "q", "joint_names") if key not in archive]
+    if missing:
+        raise bad(f"lacks the key(s) {', '.join(missing)}; expected the results of `prosthand simulate` "
+                  "(keys t, q, joint_names, urdf)")
+    t, q, names = archive["t"], archive["q"], archive["joint_names"]
+    urdf = archive.get("urdf", np.array(""))
     if names.ndim != 1 or names.dtype.kind != "U":
         raise bad(f"joint_names must be a 1-D array of strings, got dtype {names.dtype} and shape {names.shape}")
     if urdf.ndim != 0 or urdf.dtype.kind != "U":
@@ -108,6 +113,7 @@ def _limit_notes(hand: Hand, q: np.ndarray) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
+    output_file(args.out, "--out")  # refused before any work
     trajectory, urdf = None, args.urdf
     if args.results is not None:
         t, q, names, recorded = read_results(args.results)

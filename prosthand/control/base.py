@@ -26,9 +26,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._arrays import numbers, vector
-from ..errors import ConfigError
+from ..errors import ConfigError, InputError
 
-__all__ = ["DEFAULT_LAMBDA", "DEFAULT_KD", "DEFAULT_GAMMA_INV", "Controller", "Gains", "LinearPart", "tracking_errors", "digit_groups", "torque_jacobians"]
+__all__ = ["DEFAULT_LAMBDA", "DEFAULT_KD", "DEFAULT_GAMMA_INV", "MAX_GAIN", "Controller", "Gains", "LinearPart",
+           "check_gain", "tracking_errors", "digit_groups", "torque_jacobians"]
 
 
 # The default gains, the one place they are written (REFERENCE.md): Lambda (1/s) and K_D (N m s/rad) as
@@ -37,26 +38,54 @@ __all__ = ["DEFAULT_LAMBDA", "DEFAULT_KD", "DEFAULT_GAMMA_INV", "Controller", "G
 DEFAULT_LAMBDA = 10.0
 DEFAULT_KD = 0.01
 DEFAULT_GAMMA_INV = 3e-3
+MAX_GAIN = 1e6
+"""Largest entry of any gain in its own units (Lambda 1/s, K_D N m s/rad, Gamma^-1, Kp, Kv), where the
+defaults are 10, 0.01 and 3e-3: a million puts a closed-loop pole at microseconds (no actuator follows),
+and beyond it products in the law (Lambda e, K_D r, Lambda M_hat) head for overflow."""
+
+
+def check_gain(key: str, value, *, matrix: bool = False) -> np.ndarray:
+    """`value` (a number, a list, or with `matrix` a nested list) as a float array of gain entries.
+
+    Entries must be finite and at most :data:`MAX_GAIN` in magnitude, and positive (a matrix gain's
+    entries may have either sign: its definiteness is checked where its size is known).
+
+    Raises:
+        ConfigError: Named by `key`: text, booleans, non-finite, non-positive or too large entries.
+    """
+    a = numbers(key, value, ConfigError)
+    if a.ndim > (2 if matrix else 1):
+        raise ConfigError(key, f"expected a number or a list of numbers, got shape {a.shape}", value)
+    if not np.all(np.isfinite(a)) or (a.ndim < 2 and np.any(a <= 0)):
+        raise ConfigError(key, f"expected positive finite numbers, got {a.tolist()}", value)
+    if np.any(np.abs(a) > MAX_GAIN):
+        raise ConfigError(key, f"{np.abs(a).max():g} is above the largest gain {MAX_GAIN:g} (the defaults: Lambda "
+                          f"{DEFAULT_LAMBDA:g}, KD {DEFAULT_KD:g}, Gamma_inv {DEFAULT_GAMMA_INV:g})", value)
+    return a
+
+
+def _check_count(name: str, n, minimum: int = 1) -> None:
+    """An integer argument (a number of joints or parameters) of at least `minimum`."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < minimum:
+        raise InputError(name, f"expected an integer >= {minimum}, got {n!r}", n)
 
 
 def _positive(key: str, value, n: int) -> np.ndarray:
-    """A scalar or (n,) sequence of positive numbers as an (n,) array (booleans and text refused)."""
-    a = numbers(key, value, ConfigError)
+    """A scalar or (n,) sequence of positive gains (see :func:`check_gain`) as an (n,) array."""
+    a = check_gain(key, value)
     if a.ndim == 0:
         a = np.full(n, float(a))
     if a.shape != (n,):
         raise ConfigError(key, f"expected a number or {n} numbers, got shape {a.shape}", value)
-    if not np.all(np.isfinite(a)) or np.any(a <= 0):
-        raise ConfigError(key, f"expected positive finite numbers, got {a.tolist()}", value)
     return a
 
 
 def _gamma(value, n: int) -> np.ndarray:
     """Gamma^-1 as an (n,) positive diagonal or an (n, n) symmetric positive semi-definite matrix."""
-    a = numbers("gains.Gamma_inv", value, ConfigError)
+    a = check_gain("gains.Gamma_inv", value, matrix=True)
     if a.ndim < 2:
         return _positive("gains.Gamma_inv", value, n)
-    if a.shape != (n, n) or not np.all(np.isfinite(a)):
+    if a.shape != (n, n):
         raise ConfigError("gains.Gamma_inv", f"expected a number, {n} numbers or an ({n}, {n}) matrix", a.shape)
     scale = max(float(np.abs(a).max()), 1e-300)
     if np.abs(a - a.T).max() > 1e-12 * scale or np.linalg.eigvalsh(0.5 * (a + a.T))[0] < -1e-12 * scale:
@@ -86,7 +115,14 @@ class Gains:
     @classmethod
     def create(cls, nv: int, n_parameters: int, *, Lambda=DEFAULT_LAMBDA, KD=DEFAULT_KD,
                Gamma_inv=DEFAULT_GAMMA_INV) -> "Gains":
-        """Gains from scalars or per-joint / per-parameter sequences (checked positive)."""
+        """Gains from scalars or per-joint / per-parameter sequences (see :func:`check_gain`).
+
+        Raises:
+            InputError: `nv` or `n_parameters` is not an integer (>= 1, >= 0).
+            ConfigError: A gain of the wrong length, not positive or above :data:`MAX_GAIN`.
+        """
+        _check_count("nv", nv)
+        _check_count("n_parameters", n_parameters, 0)
         gamma = _gamma(Gamma_inv, n_parameters) if n_parameters else np.zeros(0)
         return cls(_positive("gains.Lambda", Lambda, nv), _positive("gains.KD", KD, nv), gamma)
 

@@ -14,6 +14,7 @@ from typing import Protocol
 
 import numpy as np
 
+from ..errors import InputError
 from .base import DEFAULT_LAMBDA, Controller, _positive, digit_groups
 
 __all__ = ["ComputedTorqueController"]
@@ -32,11 +33,19 @@ class ComputedTorqueController(Controller):
         dynamics: The model believed to be the plant (e.g. the true ``Hand``).
         Lambda: (nv,) or scalar, 1/s: Kp = Lambda^2, Kv = 2 Lambda unless given.
         Kp: (nv,) or scalar, 1/s^2. Kv: (nv,) or scalar, 1/s.
+
+    Raises:
+        InputError: `dynamics` has no ``nv`` and ``inverse_dynamics``.
+        ConfigError: A gain of the wrong length, not positive or above ``MAX_GAIN``.
     """
 
     name = "computed-torque"
 
     def __init__(self, dynamics: InverseDynamics, *, Lambda=DEFAULT_LAMBDA, Kp=None, Kv=None) -> None:
+        if not (isinstance(getattr(dynamics, "nv", None), (int, np.integer))
+                and callable(getattr(dynamics, "inverse_dynamics", None))):
+            raise InputError("dynamics", "expected a model with nv and inverse_dynamics(q, v, a) (e.g. a "
+                             f"prosthand.Hand), got {type(dynamics).__name__}", dynamics)
         self.dynamics = dynamics
         self.nv = dynamics.nv
         lam = _positive("gains.Lambda", Lambda, self.nv)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import DEFAULT_KD, DEFAULT_LAMBDA, Controller, _positive
+from .base import DEFAULT_KD, DEFAULT_LAMBDA, Controller, _check_count, _positive
 
 __all__ = ["PDController"]
 
@@ -23,11 +23,16 @@ class PDController(Controller):
         nv: Number of joints.
         Kp: (nv,) or scalar, N m/rad (default 0.1 = K_D Lambda of REFERENCE.md).
         Kd: (nv,) or scalar, N m s/rad (default 0.01 = K_D).
+
+    Raises:
+        InputError: `nv` is not a positive integer.
+        ConfigError: A gain of the wrong length, not positive or above ``MAX_GAIN``.
     """
 
     name = "pd"
 
     def __init__(self, nv: int, *, Kp=DEFAULT_KD * DEFAULT_LAMBDA, Kd=DEFAULT_KD) -> None:
+        _check_count("nv", nv)
         self.nv = nv
         self.Kp = _positive("gains.Kp", Kp, nv)
         self.Kd = _positive("gains.Kd", Kd, nv)

@@ -5,6 +5,13 @@ measurements. Perturbations scale each body's mass and rotational inertia about
 its centre of mass (the centre of mass stays where the URDF puts it), per body or
 per digit, and the plant can add a disturbance torque tau_dis(t), measurement
 noise and torque limits (actuator saturation at the URDF's ``effort``).
+
+Physical ranges, checked when the options are made (:class:`~prosthand.errors.ConfigError`
+naming the key): mass and inertia scales in [:data:`MIN_SCALE`, :data:`MAX_SCALE`];
+measurement noise finite, >= 0 and at most :data:`MAX_NOISE_Q` rad, :data:`MAX_NOISE_V`
+rad/s; disturbance torques finite, within :data:`MAX_DISTURBANCE` N m, its frequency
+within :data:`MAX_FREQUENCY` Hz. Beyond them a run is not a model of a hand any more,
+and its first consequence would be an overflow deep in the dynamics.
 """
 
 from __future__ import annotations
@@ -16,12 +23,35 @@ import numpy as np
 import pinocchio as pin
 
 from .._arrays import numbers
+from .._reading import expect_type
 from ..errors import ConfigError
 from ..model import Hand
 
-__all__ = ["Perturbation", "perturbed_hand", "Disturbance", "PlantOptions"]
+__all__ = ["Perturbation", "perturbed_hand", "Disturbance", "PlantOptions", "MIN_SCALE", "MAX_SCALE",
+           "MAX_NOISE_Q", "MAX_NOISE_V", "MAX_DISTURBANCE", "MAX_FREQUENCY"]
 
 Scale = float | Mapping[str, float]
+
+MIN_SCALE, MAX_SCALE = 1e-6, 1e6
+"""Range of a mass or inertia scale: a million times lighter or heavier than the URDF says is past any
+modelling error (a unit mistake, grams for kilograms, is 1e3), and keeps M(q) and its inverse far from
+overflow and from the round-off of the lighter bodies."""
+MAX_NOISE_Q = 10.0
+"""Largest position-noise standard deviation, rad (more than a turn and a half is no measurement)."""
+MAX_NOISE_V = 1e4
+"""Largest velocity-noise standard deviation, rad/s (the default ``max_speed``)."""
+MAX_DISTURBANCE = 1e6
+"""Largest |bias| or |amplitude| of the disturbance torque, N m (the paper's torques are ~1e-2 N m)."""
+MAX_FREQUENCY = 1e6
+"""Largest |frequency| of the disturbance, Hz (far beyond any step the integrator takes)."""
+
+
+def _check_range(key: str, value, low: float, high: float, what: str) -> None:
+    """Every number in `value` (a number or nested list) finite and within [low, high]."""
+    a = numbers(key, value, ConfigError).ravel()
+    outside = ~((a >= low) & (a <= high))  # NaN fails both comparisons
+    if outside.any():
+        raise ConfigError(key, f"{a[outside][0]:g} is outside [{low:g}, {high:g}] ({what})", value)
 
 
 def _scale_per_body(hand: Hand, key: str, scale: Scale) -> np.ndarray:
@@ -54,10 +84,27 @@ class Perturbation:
             (a body's own entry wins over its digit's).
         inertia_scale: Same for the rotational inertia about the centre of mass;
             ``None`` means "as the mass" (a density change of the same shape).
+
+    Raises:
+        ConfigError: A scale that is not a number in [MIN_SCALE, MAX_SCALE] (named ``plant.mass_scale``,
+            ``plant.mass_scale.<name>``, ...); the names are checked against a hand by :func:`perturbed_hand`.
     """
 
     mass_scale: Scale = 1.0
     inertia_scale: Scale | None = None
+
+    def __post_init__(self) -> None:
+        for key in ("mass_scale", "inertia_scale"):
+            scale = getattr(self, key)
+            if scale is None and key == "inertia_scale":
+                continue
+            if isinstance(scale, Mapping):
+                for name, value in scale.items():
+                    if not isinstance(name, str):
+                        raise ConfigError(f"plant.{key}", f"expected digit or body names, got {name!r}", name)
+                    _check_range(f"plant.{key}.{name}", value, MIN_SCALE, MAX_SCALE, "a factor on the URDF's value")
+            else:
+                _check_range(f"plant.{key}", scale, MIN_SCALE, MAX_SCALE, "a factor on the URDF's value")
 
     @property
     def is_identity(self) -> bool:
@@ -65,7 +112,14 @@ class Perturbation:
 
 
 def perturbed_hand(hand: Hand, perturbation: Perturbation) -> Hand:
-    """A new :class:`Hand` whose bodies carry the scaled masses and inertias (same kinematics)."""
+    """A new :class:`Hand` whose bodies carry the scaled masses and inertias (same kinematics).
+
+    Raises:
+        InputError: `hand` is not a Hand or `perturbation` not a Perturbation.
+        ConfigError: A scale names neither a digit nor a body of `hand`, or is out of range.
+    """
+    expect_type("hand", hand, Hand, "a prosthand.Hand (prosthand.load_hand())")
+    expect_type("perturbation", perturbation, Perturbation, "a Perturbation")
     if perturbation.is_identity:
         return hand
     ms = _scale_per_body(hand, "plant.mass_scale", perturbation.mass_scale)
@@ -97,6 +151,9 @@ class Disturbance:
             if a.ndim > (1 if key in ("bias", "amplitude") else 0) or not np.all(np.isfinite(a)):
                 raise ConfigError(f"plant.disturbance.{key}", "expected a finite number"
                                   + (" or one per joint" if key in ("bias", "amplitude") else ""), getattr(self, key))
+        for key, bound, unit in (("bias", MAX_DISTURBANCE, "N m"), ("amplitude", MAX_DISTURBANCE, "N m"),
+                                 ("frequency", MAX_FREQUENCY, "Hz")):
+            _check_range(f"plant.disturbance.{key}", getattr(self, key), -bound, bound, unit)
 
     def function(self, nv: int) -> Callable[[np.ndarray], np.ndarray] | None:
         """Vectorised tau_dis: (N,) times -> (N, nv) torques, or ``None`` when identically zero."""
@@ -126,6 +183,10 @@ class PlantOptions:
             control) or once per control period (sampled control), from the run's
             seeded generator, and held in between.
         torque_limit: Saturate the applied torque at the URDF's ``effort`` limits.
+
+    Raises:
+        ConfigError: Noise that is not a number in [0, MAX_NOISE_Q] rad or [0, MAX_NOISE_V] rad/s, a
+            torque_limit that is not a bool, or fields of the wrong types.
     """
 
     perturbation: Perturbation = field(default_factory=Perturbation)
@@ -133,3 +194,14 @@ class PlantOptions:
     noise_q: float = 0.0
     noise_v: float = 0.0
     torque_limit: bool = False
+
+    def __post_init__(self) -> None:
+        expect_type("plant.perturbation", self.perturbation, Perturbation, "a Perturbation", ConfigError)
+        expect_type("plant.disturbance", self.disturbance, Disturbance, "a Disturbance", ConfigError)
+        for key, bound, unit in (("noise_q", MAX_NOISE_Q, "rad"), ("noise_v", MAX_NOISE_V, "rad/s")):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ConfigError(f"plant.{key}", f"expected a number, got {value!r}", value)
+            _check_range(f"plant.{key}", value, 0.0, bound, f"a standard deviation, {unit}")
+        if not isinstance(self.torque_limit, bool):
+            raise ConfigError("plant.torque_limit", "expected true or false", self.torque_limit)

@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["ReferenceTable"]
+from ..errors import InputError
+
+__all__ = ["ReferenceTable", "sample_checked"]
 
 # Quintic Hermite: p(s) = sum_k C[k] s^k with C = B @ [p0, v0 h, a0 h^2, p1, v1 h, a1 h^2]
 _B = np.array([
@@ -29,6 +31,31 @@ _B = np.array([
 ])
 
 
+def sample_checked(plan, t: np.ndarray, nv: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``plan.sample(t)`` for (N,) times `t` (s), checked: three finite (N, nv) float arrays.
+
+    Args:
+        nv: The expected number of columns (joints), or None for any.
+
+    Raises:
+        InputError: The plan returns something else, or a non-finite reference (named by time and column).
+    """
+    try:
+        out = tuple(np.asarray(x, dtype=float) for x in plan.sample(t))
+    except (TypeError, ValueError) as exc:
+        raise InputError("plan", f"sample(t) must return (qd, qd_dot, qd_ddot) arrays ({exc})") from None
+    n = out[0].shape[1] if out and out[0].ndim == 2 else -1
+    if len(out) != 3 or any(x.shape != (t.size, n) for x in out) or (nv is not None and n != nv):
+        raise InputError("plan", f"sample(t) must return three ({t.size}, {nv or 'nv'}) arrays for {t.size} times, "
+                         f"got shapes {[x.shape for x in out]}")
+    for name, x in zip(("qd", "qd_dot", "qd_ddot"), out):
+        bad = ~np.isfinite(x)
+        if bad.any():
+            i, k = np.argwhere(bad)[0]
+            raise InputError("plan", f"{name} is {x[i, k]} at t = {t[i]:.6g} s, column {k}; expected finite references")
+    return out
+
+
 class ReferenceTable:
     """`plan` sampled every `spacing` seconds over [t0, t_end], interpolated by quintic Hermite.
 
@@ -36,14 +63,18 @@ class ReferenceTable:
         plan: Anything with ``sample(t) -> (qd, qd_dot, qd_ddot)``, each (N, nv).
         t0, t_end: Time span, s.
         spacing: Knot spacing, s (rounded so that the knots divide the span).
+        nv: The number of joints the plan must have (None: any).
+
+    Raises:
+        InputError: The plan's references are not finite (N, nv) arrays (see :func:`sample_checked`).
     """
 
-    def __init__(self, plan, t0: float, t_end: float, spacing: float = 0.02) -> None:
+    def __init__(self, plan, t0: float, t_end: float, spacing: float = 0.02, *, nv: int | None = None) -> None:
         n = max(1, int(np.ceil((t_end - t0) / spacing - 1e-9)))
         self.t0, self.h = float(t0), (t_end - t0) / n
         self.n = n
         t = t0 + self.h * np.arange(n + 1)
-        p, v, a = (np.asarray(x, dtype=float) for x in plan.sample(t))
+        p, v, a = sample_checked(plan, t, nv)
         h = self.h
         stacked = np.stack([p[:-1], v[:-1] * h, a[:-1] * h * h, p[1:], v[1:] * h, a[1:] * h * h], axis=1)
         self.coeffs = np.einsum("kj,ijn->ikn", _B, stacked)  # (n, 6, nv): coefficients of s^k

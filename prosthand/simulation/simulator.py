@@ -9,6 +9,19 @@ stiff); :func:`sampled_stability` warns when the gains are unstable at that rate
 
 A non-finite state or a blow-up stops the run with a :class:`SimulationError`
 naming the time and the joint, carrying the results so far in ``partial``.
+
+Budgets. A run that could only end after hours or by exhausting memory is refused
+before it starts, with a :class:`ConfigError` naming the option: at most
+:data:`MAX_STEPS` integration steps (``duration / fixed_step``, ``duration / max_step``),
+control periods (``duration * rate``), plant substeps of sampled control, or
+reference knots (``duration / reference_spacing``); each of the run's tables (the
+reference, the noise grid, the step log, the results) within :data:`MAX_ARRAY_BYTES`;
+the duration in [:data:`MIN_DURATION`, :data:`MAX_DURATION`], the tolerances at least
+:data:`MIN_TOLERANCE`, the initial state within :data:`MAX_INITIAL_ANGLE` and
+``max_speed``. An adaptive run whose steps outgrow the log's budget stops with a
+:class:`SimulationError` (its results so far kept). The numerical core runs with numpy's
+floating-point warnings off: every non-finite torque, acceleration or state it meets is
+detected and reported with the time, the joint and the values around it.
 """
 
 from __future__ import annotations
@@ -17,7 +30,7 @@ import math
 import time
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -25,17 +38,41 @@ import pinocchio as pin
 
 from .._arrays import numbers
 from ..control import Controller
-from ..errors import ConfigError, SimulationError
+from .._reading import expect_type
+from ..errors import ConfigError, InputError, SimulationError
 from ..model import Hand
 from . import integrator as ars
 from .plant import PlantOptions
-from .reference import ReferenceTable
+from .reference import ReferenceTable, sample_checked
 from .result import SimulationResult
 
-__all__ = ["SimulationOptions", "JointReference", "simulate", "sampled_stability", "SampledControlWarning"]
+__all__ = ["SimulationOptions", "JointReference", "simulate", "sampled_stability", "SampledControlWarning",
+           "MIN_DURATION", "MAX_DURATION", "MIN_TOLERANCE", "MIN_STEP", "MAX_STEPS", "MAX_ARRAY_BYTES",
+           "MAX_INITIAL_ANGLE", "MAX_SPEED"]
 
 
 _STABILITY_EVERY = 200  # control periods between the sampled loop's stability checks
+
+MIN_DURATION = 1e-6
+"""Shortest simulated time, s: the reference table's derivatives divide by the square of its knot spacing
+(at most the duration), which overflows at 1e-300 s; a microsecond is shorter than any step the loop needs."""
+MAX_DURATION = 1e5
+"""Longest simulated time, s (about 28 hours; the default largest step, 0.1 s, makes it 1e6 steps)."""
+MIN_TOLERANCE = 1e-10
+"""Smallest local error tolerance, rad (and rad/s for ``tolerance / velocity_scale``): at 1e-10 the paper's
+transient already takes about 2 minutes per 0.5 s simulated (234 000 steps, measured); 1e-15 would take days."""
+MIN_STEP = 1e-12
+"""Smallest step, s: an adaptive step rejected below it is an underflow (see the run's error)."""
+MAX_STEPS = 2_000_000
+"""Most integration steps, control periods or plant substeps of one run (a run of tens of minutes)."""
+MAX_ARRAY_BYTES = 2**30
+"""Memory budget of each table a run allocates (reference, noise grid, step log, results), bytes."""
+MAX_INITIAL_ANGLE = 1e3
+"""Largest |q0| entry, rad (m for a prismatic joint): far beyond any joint's range (the plant has no joint
+stops), and where an angle's round-off is still 1e-13 rad."""
+MAX_SPEED = 1e8
+"""Largest ``max_speed``, rad/s (1.6e7 turns per second: any faster joint is a blow-up)."""
+_OUTPUT_SAMPLES = 5e7  # most samples of the output or noise grids (before the memory estimate of each)
 
 
 class SampledControlWarning(UserWarning):
@@ -56,16 +93,18 @@ class SimulationOptions:
     """How to integrate.
 
     Attributes:
-        duration: Simulated time, s (from the plan's t0).
+        duration: Simulated time, s (from the plan's t0), in [MIN_DURATION, MAX_DURATION]; the options'
+            step, period, knot and sample counts are checked against the module's budgets.
         dt: Sampled control only: the largest plant substep (RK4) within a control period, s.
         control: ``"continuous"`` or ``"sampled"``.
         rate: Control rate for sampled control, Hz.
         seed: Seed of the measurement-noise generator.
         noise_rate: Continuous control: the measurement noise is drawn on a grid at this
             rate (Hz) and held in between (band-limited noise, independent of the steps).
-        q0: (nv,) initial joint angles, rad (default zeros, the paper's); v0: (nv,) rad/s.
-        max_speed: A joint speed above this (rad/s) is a blow-up.
-        tolerance: Local error tolerance of the adaptive step (continuous control), on
+        q0: (nv,) initial joint angles, rad (default zeros, the paper's), |q0| <= MAX_INITIAL_ANGLE;
+            v0: (nv,) rad/s, below max_speed.
+        max_speed: A joint speed above this (rad/s) is a blow-up (at most MAX_SPEED).
+        tolerance: Local error tolerance of the adaptive step (continuous control, >= MIN_TOLERANCE), on
             the embedded IMEX Euler estimate: `tolerance` rad on q and
             `tolerance / velocity_scale` rad/s on q_dot (filtered through the stage solve),
             per step. The defaults keep the paper's 20 s scenario within 0.0024 deg of a
@@ -134,6 +173,14 @@ class SimulationOptions:
                                  or not 0 < step <= self.duration):
             raise ConfigError("simulation.fixed_step", f"expected a step in (0, duration], got {self.fixed_step!r}",
                               self.fixed_step)
+        if self.max_speed > MAX_SPEED:
+            raise ConfigError("simulation.max_speed", f"{self.max_speed:g} rad/s is above {MAX_SPEED:g} rad/s",
+                              self.max_speed)
+        if self.max_growth <= 1.0:
+            raise ConfigError("simulation.max_growth", f"expected a factor > 1, got {self.max_growth}",
+                              self.max_growth)
+        self._check_ranges()
+        self._check_counts()
         if self.control == "sampled":
             periods = self.duration * self.rate
             if abs(periods - round(periods)) > 1e-9 * max(1.0, periods) or round(periods) < 1:
@@ -142,16 +189,57 @@ class SimulationOptions:
             if self.dt > 1.0 / self.rate * 1.000001 and self.dt > self.duration:
                 raise ConfigError("simulation.dt", f"{self.dt} s is longer than the duration {self.duration} s",
                                   self.dt)
-        if self.max_growth <= 1.0:
-            raise ConfigError("simulation.max_growth", f"expected a factor > 1, got {self.max_growth}",
-                              self.max_growth)
-        if self.duration * max(self.output_rate, self.noise_rate) > 5e7:
-            raise ConfigError("simulation.output_rate", f"{self.duration} s at {self.output_rate:g} Hz (noise at "
-                              f"{self.noise_rate:g} Hz) is more than 5e7 samples", self.output_rate)
         for key in ("q0", "v0"):
             value = getattr(self, key)
             if value is not None:
-                numbers(f"simulation.{key}", value, ConfigError)
+                self._check_initial(key, numbers(f"simulation.{key}", value, ConfigError))
+
+    def _check_ranges(self) -> None:
+        """Values that make a run meaningless or endless whatever the hand."""
+        if not MIN_DURATION <= self.duration <= MAX_DURATION:
+            raise ConfigError("simulation.duration", f"{self.duration:g} s is outside [{MIN_DURATION:g}, "
+                              f"{MAX_DURATION:g}] s", self.duration)
+        if self.tolerance < MIN_TOLERANCE:
+            raise ConfigError("simulation.tolerance", f"{self.tolerance:g} is below the smallest tolerance "
+                              f"{MIN_TOLERANCE:g} (the run would take hours)", self.tolerance)
+        if self.tolerance / self.velocity_scale < MIN_TOLERANCE:
+            raise ConfigError("simulation.velocity_scale", f"{self.velocity_scale:g} s makes the velocity tolerance "
+                              f"{self.tolerance / self.velocity_scale:g} rad/s, below {MIN_TOLERANCE:g}",
+                              self.velocity_scale)
+        if self.initial_step < MIN_STEP:
+            raise ConfigError("simulation.initial_step", f"{self.initial_step:g} s is below the smallest step "
+                              f"{MIN_STEP:g} s", self.initial_step)
+
+    def _check_counts(self) -> None:
+        """The steps (or periods) and samples the options imply, each under its budget."""
+        duration = self.duration
+        if self.control == "continuous":
+            step_key, step = ("fixed_step", self.fixed_step) if self.fixed_step else ("max_step", self.max_step)
+            counts = [("output_rate", duration * self.output_rate, _OUTPUT_SAMPLES, "output samples"),
+                      (step_key, duration / step, MAX_STEPS, "steps (at least)"),
+                      ("reference_spacing", duration / self.reference_spacing, MAX_STEPS, "reference knots"),
+                      ("noise_rate", duration * self.noise_rate, _OUTPUT_SAMPLES, "noise samples")]
+        else:
+            periods = duration * self.rate
+            counts = [("rate", periods, MAX_STEPS, "control periods"),
+                      ("dt", periods * math.ceil(1.0 / (self.rate * self.dt) - 1e-9), MAX_STEPS, "plant substeps")]
+        for key, count, limit, what in counts:
+            if count > limit:
+                raise ConfigError(f"simulation.{key}", f"{getattr(self, key):g} makes {count:.3g} {what} in "
+                                  f"{duration:g} s; more than {limit:.3g} are refused", getattr(self, key))
+
+    def _check_initial(self, key: str, value: np.ndarray) -> None:
+        """q0 within MAX_INITIAL_ANGLE, v0 below max_speed (NaN is outside both)."""
+        if key == "q0":
+            outside = ~(np.abs(value) <= MAX_INITIAL_ANGLE)
+            expected = f"finite angles of magnitude at most {MAX_INITIAL_ANGLE:g} rad (m for a prismatic joint)"
+        else:
+            outside = ~(np.abs(value) < self.max_speed)
+            expected = f"finite speeds below max_speed = {self.max_speed:g} rad/s"
+        if outside.any():
+            k = int(np.flatnonzero(outside.ravel())[0])
+            raise ConfigError(f"simulation.{key}", f"entry {k} is {value.ravel()[k]:g}; expected {expected}",
+                              value.tolist())
 
 
 def _initial(key: str, value, nv: int) -> np.ndarray:
@@ -241,18 +329,30 @@ def simulate(plant_hand: Hand, controller: Controller, plan: JointReference,
 
     Raises:
         SimulationError: A non-finite state or a blow-up; ``partial`` holds the run so far.
+        ConfigError: Options over a budget for this hand (see the module docstring), or a controller
+            for another number of joints.
+        InputError: An argument of the wrong type, or a plan whose references are non-finite or of
+            another shape.
     """
+    expect_type("plant_hand", plant_hand, Hand, "a prosthand.Hand (the plant, e.g. prosthand.load_hand())")
+    expect_type("controller", controller, Controller, "a prosthand.control.Controller")
+    expect_type("options", options, SimulationOptions, "a SimulationOptions")
+    expect_type("plant", plant, PlantOptions, "a PlantOptions")
     nv = plant_hand.nv
     if controller.nv != nv:
         raise ConfigError("controller", f"controls {controller.nv} joints, the plant has {nv}")
+    t0 = _start_time(plan)
     q0, v0 = _initial("q0", options.q0, nv), _initial("v0", options.v0, nv)
+    ns = controller.initial_state().size
+    _check_memory(options, nv, ns, noisy=plant.noise_q > 0 or plant.noise_v > 0)
     rng = np.random.default_rng(options.seed)
-    t0 = float(plan.t0)
     run = _sampled if options.control == "sampled" else _continuous
     started = time.perf_counter()
-    reference = ReferenceTable(plan, t0, t0 + options.duration, options.reference_spacing) \
+    reference = ReferenceTable(plan, t0, t0 + options.duration, options.reference_spacing, nv=nv) \
         if options.control == "continuous" else plan
-    log, steps, fault = run(plant_hand, controller, reference, options, plant, q0, v0, rng, t0, progress)
+    # Off in the numerical core: every non-finite value it meets is detected and reported with its context.
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        log, steps, fault = run(plant_hand, controller, reference, options, plant, q0, v0, rng, t0, progress)
     wall = time.perf_counter() - started
     meta = {"integrator": ars.NAME if options.control == "continuous" else
             f"sampled control at {options.rate:g} Hz (zero-order hold), plant RK4",
@@ -274,24 +374,90 @@ def simulate(plant_hand: Hand, controller: Controller, plan: JointReference,
     return result
 
 
-def _check_law(tau: np.ndarray, accel: np.ndarray, t: float, names: list[str]):
-    """None, or (message, time, joint) when the law's torque or the plant's acceleration is non-finite."""
+def _start_time(plan) -> float:
+    """The plan's t0, s, after checking that `plan` is one (sample, t0, tf) and starts at a sane time."""
+    if not all(hasattr(plan, name) for name in ("sample", "t0", "tf")):
+        raise InputError("plan", "expected a joint plan with sample(t), t0 and tf (e.g. "
+                         f"prosthand.planning.paper_plan(hand)), got {type(plan).__name__}", plan)
+    t0 = plan.t0
+    if isinstance(t0, bool) or not isinstance(t0, (int, float, np.integer, np.floating)) \
+            or not abs(float(t0)) <= MAX_DURATION:
+        raise InputError("plan", f"t0 = {t0!r}; expected a finite start time within +-{MAX_DURATION:g} s", t0)
+    return float(t0)
+
+
+def _log_row_bytes(nv: int, ns: int) -> int:
+    """Memory of one logged step: the row's objects, then its share of the stacked arrays."""
+    return 512 + 16 * (1 + 3 * nv + ns)
+
+
+def _check_memory(options: SimulationOptions, nv: int, ns: int, *, noisy: bool) -> None:
+    """Each table the run allocates within MAX_ARRAY_BYTES (for `nv` joints and `ns` controller states)."""
+    d = options.duration
+    if options.control == "continuous":
+        step_key = "fixed_step" if options.fixed_step else "max_step"
+        step = options.fixed_step or options.max_step
+        tables = [("output_rate", 8 * (d * options.output_rate + 2) * (1 + 5 * nv + ns), "the results"),
+                  ("reference_spacing", 8 * (d / options.reference_spacing + 2) * 33 * nv, "the reference table"),
+                  (step_key, (d / step + 1) * _log_row_bytes(nv, ns), "the log of its fewest steps")]
+        if noisy:
+            tables.append(("noise_rate", 8 * (d * options.noise_rate + 2) * 2 * nv, "the noise grid"))
+    else:  # per control period: the reference, the log and the results
+        tables = [("rate", (d * options.rate + 1) * (8 * (3 * nv + 5 * nv + ns) + _log_row_bytes(nv, ns)),
+                   "the log and results of its control periods")]
+    for key, size, what in tables:
+        if size > MAX_ARRAY_BYTES:
+            value = getattr(options, key)
+            raise ConfigError(f"simulation.{key}", f"{value:g} makes {what} about {size / 2**30:.3g} GiB over "
+                              f"{d:g} s with {nv} joints and {ns} controller states; more than "
+                              f"{MAX_ARRAY_BYTES / 2**30:g} GiB are refused", value)
+
+
+def _magnitudes(label: str, names: list[str], values: np.ndarray, unit: str, k: int) -> str:
+    return f"{label}[{names[k]}] = {values[k]:.4g} {unit}"
+
+
+def _law_fault(tau: np.ndarray, accel: np.ndarray, t: float, names: list[str], q: np.ndarray, v: np.ndarray,
+               ref: tuple[np.ndarray, np.ndarray, np.ndarray], state: np.ndarray, when: str = "at"):
+    """None, or (message, time, joint) when the law's torque or the plant's acceleration is non-finite.
+
+    The message gives what the law was evaluated at (the joint's measured state and reference, and the
+    largest |entry| of the law's state), so that the value that caused it can be found."""
     if np.isfinite(tau).all() and np.isfinite(accel).all():
         return None
     bad_tau = ~np.isfinite(tau)  # a bad torque is the cause; the accelerations of its digit follow
     k = int(np.flatnonzero(bad_tau if bad_tau.any() else ~np.isfinite(accel))[0])
-    return (f"non-finite {'torque from the controller' if bad_tau.any() else 'acceleration'} at "
-            f"t = {t:.6g} s, joint '{names[k]}' (tau = {tau[k]}, acceleration = {accel[k]})", t, names[k])
+    what = "torque from the controller" if bad_tau.any() else "acceleration of the plant"
+    context = ", ".join([_magnitudes("tau", names, tau, "N m", k), _magnitudes("q", names, q, "rad", k),
+                         _magnitudes("v", names, v, "rad/s", k), _magnitudes("qd", names, ref[0], "rad", k),
+                         _magnitudes("qd_dot", names, ref[1], "rad/s", k),
+                         _magnitudes("qd_ddot", names, ref[2], "rad/s^2", k)])
+    if state.size:
+        context += f", max |controller state| = {np.abs(state).max():.4g}"
+    return f"non-finite {what} {when} t = {t:.6g} s, joint '{names[k]}' ({context})", t, names[k]
 
 
-def _check(q: np.ndarray, v: np.ndarray, t: float, names: list[str], max_speed: float):
-    """None, or (message, time, joint) when the state is non-finite or blows up."""
+def _jacobian_fault(matrices: list[np.ndarray], t: float, names: list[str]):
+    """None, or (message, time, joint) when a torque Jacobian of the law has a non-finite entry."""
+    for m in matrices:
+        bad = ~np.isfinite(m)
+        if bad.any():
+            i, k = (int(x) for x in np.argwhere(bad)[0])
+            return (f"non-finite torque Jacobian from the controller at t = {t:.6g} s: d tau[{names[i]}] / "
+                    f"d {names[k]} = {m[i, k]} (the law is not finite next to this state)", t, names[i])
+    return None
+
+
+def _check(q: np.ndarray, v: np.ndarray, t: float, names: list[str], max_speed: float, tau: np.ndarray):
+    """None, or (message, time, joint) when the state is non-finite or blows up (`tau`: the torque
+    applied over the step, N m, for the message)."""
     if np.abs(v).max() < max_speed and np.isfinite(q).all():  # NaN compares False: caught here too
         return None
     bad = ~np.isfinite(q) | ~np.isfinite(v)
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
-        return f"non-finite state at t = {t:.6g} s, joint '{names[k]}' (q = {q[k]}, v = {v[k]})", t, names[k]
+        return (f"non-finite state at t = {t:.6g} s, joint '{names[k]}' (q = {q[k]}, v = {v[k]}, after the torque "
+                f"tau[{names[k]}] = {tau[k]:.4g} N m, largest |tau| {np.abs(tau).max():.4g} N m)", t, names[k])
     k = int(np.argmax(np.abs(v)))
     return (f"blow-up at t = {t:.6g} s: joint '{names[k]}' at {v[k]:.4g} rad/s exceeds "
             f"{max_speed:g} rad/s (reduce the step or the gains)", t, names[k])
@@ -331,6 +497,7 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
 
     s = controller.initial_state()
     log = _Log(nv, s.size)
+    max_steps = min(MAX_STEPS, MAX_ARRAY_BYTES // _log_row_bytes(nv, s.size))
     fixed = options.fixed_step
     t, h, steps, rejected = t0, fixed or options.initial_step, 0, 0
     jac_age, pos_age = options.jacobian_every, options.position_jacobian_every  # steps since Tv, Tq
@@ -351,8 +518,9 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
         if lin.Tq is not None:
             Tq, pos_age = lin.Tq, 0
         a1, applied = plant_accel(t, q, v, tau)
-        if not math.isfinite(tau @ tau + a1 @ a1):  # cheap test first; the details only on a fault
-            fault = _check_law(tau, a1, t, names)
+        fresh = [m for m in (lin.Tq, lin.Tv) if m is not None]  # new Jacobians: they enter the stage solve
+        if not math.isfinite(tau @ tau + a1 @ a1 + sum(float(m.sum()) for m in fresh)):  # cheap test first
+            fault = _law_fault(tau, a1, t, names, qm, vm, ref1, s) or _jacobian_fault(fresh, t, names)
             if fault is not None:
                 return log, steps, fault
         log.add(t, q, v, applied, s)
@@ -403,7 +571,8 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
             q2, v2, s2 = q + dq2, v + dv2, s + ds2
             tau2, s_dot2 = controller.output(*((q2 + n_q, v2 + n_v) if noisy else (q2, v2)), *ref(t + hg), s2)
             if not math.isfinite(tau2 @ tau2) and not np.isfinite(tau2).all():  # for the report if the steps
-                last_bad = names[int(np.flatnonzero(~np.isfinite(tau2))[0])]  # underflow
+                qm2, vm2 = (q2 + n_q, v2 + n_v) if noisy else (q2, v2)  # underflow
+                last_bad = _law_fault(tau2, np.zeros(nv), t, names, qm2, vm2, ref(t + hg), s2, "just after")
             a2, _ = plant_accel(t + hg, q2, v2, tau2)
             fe2, se2 = a2 - fi2, s_dot2 - si2  # f_E = f - f_I at stage 2
             # Stage 3 (time t + h): the step's result
@@ -430,10 +599,9 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
                 break
             rejected += 1
             h *= factor
-            if h < 1e-12:
+            if h < MIN_STEP or t + h == t:  # the second: steps below the time's resolution
                 if last_bad is not None:
-                    return log, steps, (f"non-finite torque from the controller just after t = {t:.6g} s, joint "
-                                        f"'{last_bad}'", t, last_bad)
+                    return log, steps, last_bad
                 worst = names[int(np.argmax(np.abs(dv_err)))]
                 return log, steps, (f"step size underflow at t = {t:.6g} s, worst at joint '{worst}' (the "
                                     "closed loop is not integrable at this tolerance)", t, worst)
@@ -444,11 +612,16 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
                 Bv = m_inv @ Tv
         t, q, v, s = t + h, q + dq3, v3, s + ds3
         steps += 1
+        if steps > max_steps:
+            return log, steps, (f"more than {max_steps} steps by t = {t:.6g} s (the step log's budget of "
+                                f"{MAX_ARRAY_BYTES / 2**30:g} GiB, or MAX_STEPS): the loop needs smaller steps than "
+                                "simulation.tolerance and max_step allow over this duration; raise the tolerance "
+                                "or shorten the run", t, None)
         jac_age += 1
         pos_age += 1
         h = fixed or min(h * factor, options.max_step)
         if not (v @ v < max_speed2 and math.isfinite(q @ q)):  # sufficient for max|v| < max_speed
-            fault = _check(q, v, t, names, options.max_speed)
+            fault = _check(q, v, t, names, options.max_speed, applied)
             if fault is not None:
                 return log, steps, fault
         if progress is not None and (t - t0) / options.duration >= next_report:
@@ -465,7 +638,7 @@ def _sampled(hand: Hand, controller: Controller, plan, options, plant, q, v, rng
     sub = max(1, int(math.ceil(period / options.dt)))
     h = period / sub
     t_k = t0 + period * np.arange(n_samples + 1)
-    ref = plan.sample(t_k)
+    ref = sample_checked(plan, t_k, nv)
     dist = plant.disturbance.function(nv)
     limit = hand.effort if plant.torque_limit else None
     names = hand.joint_names
@@ -485,7 +658,7 @@ def _sampled(hand: Hand, controller: Controller, plan, options, plant, q, v, rng
         qm = q + plant.noise_q * rng.standard_normal(nv) if plant.noise_q > 0 else q
         vm = v + plant.noise_v * rng.standard_normal(nv) if plant.noise_v > 0 else v
         tau, s_dot = controller.output(qm, vm, ref[0][k], ref[1][k], ref[2][k], s)
-        fault = _check_law(tau, np.zeros(nv), t_k[k], names)
+        fault = _law_fault(tau, np.zeros(nv), t_k[k], names, qm, vm, tuple(r[k] for r in ref), s)
         if fault is not None:
             return log, k, fault
         if limit is not None:
@@ -503,7 +676,7 @@ def _sampled(hand: Hand, controller: Controller, plan, options, plant, q, v, rng
             k4v = pin.aba(model, data, q + h * (v + 0.5 * h * k2v), v + h * k3v, u1)
             q = q + h / 6 * (v + 2 * (v + 0.5 * h * k1v) + 2 * (v + 0.5 * h * k2v) + (v + h * k3v))
             v = v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
-        fault = _check(q, v, t_k[k + 1], names, options.max_speed)
+        fault = _check(q, v, t_k[k + 1], names, options.max_speed, tau)
         if fault is not None:
             return log, k + 1, fault
         if progress is not None and (k + 1) % every == 0:
@@ -537,9 +710,13 @@ def sampled_stability(hand: Hand, controller: Controller, rate: float, q: np.nda
         state: The law's internal state. when: Text for the warning ("at t = 1.2 s").
 
     Returns:
-        The spectral radius.
+        The spectral radius (``inf``, without a warning, when the law's linear part is not finite there).
     """
+    expect_type("hand", hand, Hand, "a prosthand.Hand")
+    expect_type("controller", controller, Controller, "a prosthand.control.Controller")
     _, _, lin = controller.linearize(q, v, *reference, state)
+    if not (np.isfinite(lin.Tq).all() and np.isfinite(lin.Tv).all()):
+        return math.inf  # no eigenvalues of that; the run reports the law's non-finite torque next
     m_inv = np.linalg.inv(hand.mass_matrix(q))
     radius = _sampled_radius(m_inv, lin.Tq, lin.Tv, rate)
     if warn and radius >= 1.0:
