@@ -5,6 +5,7 @@ part of it; unknown keys are errors (a typo must not silently fall back to a
 default). Every key, with its default::
 
     controller = "adaptive"        # adaptive | computed-torque | pd
+    model = "nominal"              # computed torque's model: nominal (the URDF as given) | true (the plant's)
     params = "standard"            # standard (Pinocchio, 10 per body) | base (closed form)
 
     [gains]
@@ -52,6 +53,16 @@ default). Every key, with its default::
     seed = 0
     # q0 = [...], v0 = [...]       # initial state, one per joint (default zeros)
     # fixed_step = 1e-4            # s: fixed steps, no error control (default: adaptive)
+
+``model`` is the model computed torque (eq. 31) is built on: ``"nominal"``, the default, is
+the URDF as given while the plant carries ``[plant]``'s perturbation (the honest baseline:
+what a controller designer knows); ``"true"`` is the perturbed plant's own model (the ideal,
+known-parameter baseline). The two coincide when nothing is perturbed. It is a top-level key
+next to ``controller`` (not a ``[controller]`` table), so that files written before it keep
+working unchanged. The adaptive law is always built on the nominal model, of which it uses only
+the regressor's structure (never a parameter value: it starts from pi_hat = 0), and PD has no
+model: for them ``model = "true"`` is refused (it would change nothing, and a reader would think
+it did), and ``"nominal"`` is accepted.
 """
 
 from __future__ import annotations
@@ -74,9 +85,10 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["GainsConfig", "SimulateConfig", "load_config", "CONTROLLERS", "PARAMS", "MAX_CONFIG_BYTES"]
+__all__ = ["GainsConfig", "SimulateConfig", "load_config", "CONTROLLERS", "MODELS", "PARAMS", "MAX_CONFIG_BYTES"]
 
 CONTROLLERS = ("adaptive", "computed-torque", "pd")
+MODELS = ("nominal", "true")
 PARAMS = ("standard", "base")
 MAX_CONFIG_BYTES = 1_000_000
 """Largest configuration file read, bytes (one that sets every key is a few kB: a million is no configuration)."""
@@ -112,6 +124,8 @@ class SimulateConfig:
 
     Attributes:
         controller: "adaptive", "computed-torque" or "pd".
+        model: Computed torque's model, "nominal" (the URDF as given) or "true" (the perturbed
+            plant's); "true" is refused for the other laws (see the module docstring).
         params: "standard" or "base" (the adaptive law's parameterisation).
         gains: :class:`GainsConfig`.
         plan: The ``[plan]`` table, passed to ``PaperScenario.from_dict`` (empty: the paper's).
@@ -120,6 +134,7 @@ class SimulateConfig:
     """
 
     controller: str = "adaptive"
+    model: str = "nominal"
     params: str = "standard"
     gains: GainsConfig = field(default_factory=GainsConfig)
     plan: Mapping[str, Any] = field(default_factory=dict)
@@ -136,37 +151,48 @@ class SimulateConfig:
             PaperScenario.from_dict(times)
         if self.controller not in CONTROLLERS:
             raise ConfigError("controller", f"expected one of {', '.join(CONTROLLERS)}", self.controller)
+        if self.model not in MODELS:
+            raise ConfigError("model", f"expected one of {', '.join(MODELS)}", self.model)
+        if self.model == "true" and self.controller != "computed-torque":
+            raise ConfigError("model", f"'true' applies to computed-torque only; the {self.controller} law "
+                              + ("never reads the model's parameter values (it estimates them)"
+                                 if self.controller == "adaptive" else "has no model"), self.model)
         if self.params not in PARAMS:
             raise ConfigError("params", f"expected one of {', '.join(PARAMS)}", self.params)
 
     def with_options(self, **changes: Any) -> "SimulateConfig":
-        """A copy with command-line overrides (None values are ignored): controller, params,
-        duration (s), seed, mass_scale (a number or digit/body name -> number).
+        """A copy with command-line overrides (None values are ignored): controller, model, params,
+        duration (s), seed, mass_scale.
+
+        `mass_scale` replaces ``plant.mass_scale``: a number (every body), a mapping of digit or body
+        names to numbers, or a sequence of those (the repeated ``--mass-scale``), merged: either one
+        number alone or mappings naming each digit or body once.
 
         Raises:
             ConfigError: An unknown option, or a value out of its range (checked as in a file:
                 e.g. ``simulation.duration`` within its bounds, ``plant.mass_scale`` within
-                [MIN_SCALE, MAX_SCALE] of :mod:`prosthand.simulation.plant`).
+                [MIN_SCALE, MAX_SCALE] of :mod:`prosthand.simulation.plant`, ``model = "true"``
+                with computed torque only), a number given with names or a name given twice.
         """
-        out = self
-        for key, value in changes.items():
-            if value is None:
-                continue
-            if key in ("controller", "params"):
-                out = replace(out, **{key: value})
-            elif key in ("duration", "seed"):
-                out = replace(out, simulation=replace(out.simulation, **{key: value}))
-            elif key == "mass_scale":
-                out = replace(out, plant=replace(out.plant, perturbation=replace(
-                    out.plant.perturbation, mass_scale=value)))
-            else:
-                raise ConfigError(key, "is not an option of the simulation")
+        given = {key: value for key, value in changes.items() if value is not None}
+        unknown = [key for key in given if key not in ("controller", "model", "params", "duration", "seed",
+                                                       "mass_scale")]
+        if unknown:
+            raise ConfigError(unknown[0], "is not an option of the simulation")
+        # controller and model together: an override of one must not be checked against the other's old value
+        out = replace(self, **{key: given[key] for key in ("controller", "model", "params") if key in given})
+        simulation = {key: given[key] for key in ("duration", "seed") if key in given}
+        if simulation:
+            out = replace(out, simulation=replace(out.simulation, **simulation))
+        if "mass_scale" in given:
+            out = replace(out, plant=replace(out.plant, perturbation=replace(
+                out.plant.perturbation, mass_scale=_merged_scales("plant.mass_scale", given["mass_scale"]))))
         return out
 
     def to_dict(self) -> dict[str, Any]:
         """The configuration as plain data (stored with the results)."""
         pert, dist = self.plant.perturbation, self.plant.disturbance
-        return {"controller": self.controller, "params": self.params,
+        return {"controller": self.controller, "model": self.model, "params": self.params,
                 "gains": {f.name: getattr(self.gains, f.name) for f in fields(self.gains)},
                 "plan": dict(self.plan),
                 "plant": {"mass_scale": pert.mass_scale, "inertia_scale": pert.inertia_scale or "mass",
@@ -174,6 +200,23 @@ class SimulateConfig:
                           "noise_v": self.plant.noise_v,
                           "disturbance": {f.name: getattr(dist, f.name) for f in fields(dist)}},
                 "simulation": {f.name: getattr(self.simulation, f.name) for f in fields(self.simulation)}}
+
+
+def _merged_scales(key: str, scales: Any) -> Any:
+    """One scale from a sequence of numbers and name -> number mappings (anything else: itself)."""
+    if not isinstance(scales, (list, tuple)):
+        return scales
+    if len(scales) == 1:
+        return scales[0]
+    if not all(isinstance(part, Mapping) for part in scales):
+        raise ConfigError(key, "a plain number scales every body: give it alone, or only NAME=X entries", scales)
+    merged: dict[str, Any] = {}
+    for part in scales:
+        for name, value in part.items():
+            if name in merged:
+                raise ConfigError(f"{key}.{name}", f"is given twice ({merged[name]!r} and {value!r})", value)
+            merged[name] = value
+    return merged
 
 
 def _table(parent: str, data: Any, allowed: tuple[str, ...]) -> dict[str, Any]:
@@ -209,7 +252,7 @@ def from_dict(data: Mapping[str, Any], *, source: str = "<dict>") -> SimulateCon
     """
     if not isinstance(data, Mapping):
         raise ConfigError(source, f"expected a table of settings, got {type(data).__name__}", data)
-    top = _table("", data, ("controller", "params", "gains", "plan", "plant", "simulation"))
+    top = _table("", data, ("controller", "model", "params", "gains", "plan", "plant", "simulation"))
     default = SimulateConfig()
     gains = GainsConfig(**_table("gains", top.get("gains", {}), tuple(f.name for f in fields(GainsConfig))))
     plant_t = _table("plant", top.get("plant", {}), ("mass_scale", "inertia_scale", "torque_limit", "noise_q",
@@ -230,7 +273,8 @@ def from_dict(data: Mapping[str, Any], *, source: str = "<dict>") -> SimulateCon
         raise ConfigError("plan", "expected a table", plan)
     try:
         return SimulateConfig(controller=top.get("controller", default.controller),
-                              params=top.get("params", default.params), gains=gains, plan=dict(plan),
+                              model=top.get("model", default.model), params=top.get("params", default.params),
+                              gains=gains, plan=dict(plan),
                               plant=plant, simulation=simulation)
     except TypeError as exc:
         raise ConfigError(source, f"invalid configuration ({exc})") from None

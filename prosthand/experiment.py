@@ -8,9 +8,11 @@ This is what ``prosthand simulate`` runs, as a Python API::
     outcome.result.metrics()              # per joint: errors, settle time, peak torque
 
 The plant is the URDF's model with the configured perturbation; the controller
-is built from a *separate* model whose parameter values it never reads (the
-adaptive law uses only its regressor's structure and starts from pi_hat = 0;
-computed torque is the known-parameter baseline and gets the true plant).
+is built from the URDF's model as given, the nominal one, which the perturbation
+leaves untouched: the adaptive law uses only its regressor's structure (never its
+parameter values: it starts from pi_hat = 0), and computed torque uses its
+parameters, wrong by the perturbation, unless ``config.model == "true"`` hands it
+the perturbed plant's own model (the ideal, known-parameter baseline).
 """
 
 from __future__ import annotations
@@ -31,9 +33,9 @@ from ._reading import expect_type
 from .errors import ChainError, ConfigError, InputError, URDFError
 from .model import Hand, default_urdf_path
 from .planning import PAPER, JointCubicPlan, JointPlan, PaperScenario, paper_plan
-from .simulation import SimulationResult, perturbed_hand, simulate
+from .simulation import SimulationOptions, SimulationResult, check_simulation, perturbed_hand, simulate
 
-__all__ = ["Outcome", "build_plan", "build_controller", "run", "package_versions", "identifiable_estimates"]
+__all__ = ["Outcome", "Experiment", "assemble", "build_plan", "build_controller", "run", "package_versions", "identifiable_estimates"]
 
 
 @dataclass(frozen=True)
@@ -137,9 +139,72 @@ def _package_versions() -> tuple[tuple[str, str], ...]:
     return tuple(out)
 
 
+@dataclass(frozen=True)
+class Experiment:
+    """A configured run, assembled and checked, not yet simulated (:func:`assemble`; :meth:`run` simulates).
+
+    Attributes:
+        hand: The nominal model (the URDF as given). plant: The true (perturbed) model.
+        plan: The joint plan. scenario: "paper" or "joint-cubic". controller: The law.
+        options: The simulation options (the joint cubic's start filled in). config: What was asked.
+        metadata: What is stored with the result.
+    """
+
+    hand: Hand
+    plant: Hand
+    plan: JointPlan
+    scenario: str
+    controller: Controller
+    options: SimulationOptions
+    config: SimulateConfig
+    metadata: dict
+
+    def run(self, progress: Callable[[float], None] | None = None) -> Outcome:
+        """Simulate; `progress` is called with the completed fraction (0..1) about a hundred times.
+
+        Raises:
+            SimulationError: The run failed (its ``partial`` holds the results so far).
+        """
+        if progress is not None and not callable(progress):
+            raise InputError("progress", f"expected a function of the completed fraction, got "
+                             f"{type(progress).__name__}", progress)
+        result = simulate(self.plant, self.controller, self.plan, self.options, self.config.plant,
+                          progress=progress, metadata=self.metadata)
+        return Outcome(result, self.plan, self.scenario, self.plant, self.controller)
+
+
+def assemble(hand: Hand, config: SimulateConfig = SimulateConfig()) -> Experiment:
+    """Build the plant, plan and controller of `config` on `hand`, and make every check of the run but the run.
+
+    The plant is `hand` perturbed by ``config.plant.perturbation``; the controller is built on
+    `hand` itself (``config.model = "nominal"``) or, for computed torque with ``model = "true"``,
+    on the plant (see the module docstring). What can be refused before simulating is refused
+    here (names of digits and bodies, gains, budgets of the simulation), so that a caller can
+    check a run before it touches anything (``prosthand simulate`` does, before its output folder).
+
+    Raises:
+        InputError: `hand` is not a Hand or `config` not a SimulateConfig.
+        ConfigError: An invalid option for this hand.
+    """
+    _check_arguments(hand, config)
+    plant = perturbed_hand(hand, config.plant.perturbation)
+    plan, scenario = build_plan(hand, config)
+    # The adaptive law gets the URDF's structure (it never reads its values); computed torque
+    # gets the nominal URDF (the honest baseline) or, with model = "true", the perturbed plant.
+    controller = build_controller(plant if config.model == "true" else hand, config)
+    options = config.simulation
+    if scenario == "joint-cubic" and options.q0 is None:
+        options = replace(options, q0=tuple(plan.sample(plan.t0)[0][0]))
+    check_simulation(plant, controller, plan, options, config.plant)
+    metadata = {"scenario": scenario, "params": config.params if config.controller == "adaptive" else None,
+                "urdf": _urdf_record(hand), "config": config.to_dict(), "versions": package_versions(),
+                "true_state": _true_state(plant, config)}
+    return Experiment(hand, plant, plan, scenario, controller, options, config, metadata)
+
+
 def run(hand: Hand, config: SimulateConfig = SimulateConfig(), *,
         progress: Callable[[float], None] | None = None) -> Outcome:
-    """Build the plant, plan and controller of `config` on `hand` and simulate.
+    """Build the plant, plan and controller of `config` on `hand` and simulate: ``assemble(hand, config).run()``.
 
     Args:
         hand: The model (``prosthand.load_hand()``). config: What to run (``load_config(path)``).
@@ -150,24 +215,10 @@ def run(hand: Hand, config: SimulateConfig = SimulateConfig(), *,
         ConfigError: An invalid option for this hand. SimulationError: the run failed
             (its ``partial`` holds the results so far).
     """
-    _check_arguments(hand, config)
     if progress is not None and not callable(progress):
         raise InputError("progress", f"expected a function of the completed fraction, got {type(progress).__name__}",
                          progress)
-    plant = perturbed_hand(hand, config.plant.perturbation)
-    plan, scenario = build_plan(hand, config)
-    # The adaptive law gets the URDF's structure (it never reads its values); the
-    # computed-torque baseline is the ideal one: it knows the true plant.
-    controller = build_controller(plant if config.controller == "computed-torque" else hand, config)
-    true_state = _true_state(plant, config)
-    options = config.simulation
-    if scenario == "joint-cubic" and options.q0 is None:
-        options = replace(options, q0=tuple(plan.sample(plan.t0)[0][0]))
-    metadata = {"scenario": scenario, "params": config.params if config.controller == "adaptive" else None,
-                "urdf": _urdf_record(hand), "config": config.to_dict(), "versions": package_versions(),
-                "true_state": true_state}
-    result = simulate(plant, controller, plan, options, config.plant, progress=progress, metadata=metadata)
-    return Outcome(result, plan, scenario, plant, controller)
+    return assemble(hand, config).run(progress)
 
 
 def _check_arguments(hand: Hand, config: SimulateConfig) -> None:

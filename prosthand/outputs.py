@@ -22,7 +22,7 @@ from typing import Any
 
 from .config import SimulateConfig
 from .errors import SimulationError
-from .experiment import Outcome, identifiable_estimates, run
+from .experiment import Outcome, assemble, identifiable_estimates
 from .model import Hand
 from .run_folder import RECORD, RunFolder
 from .simulation import ERROR_BOUND_DEG, SimulationResult
@@ -33,12 +33,14 @@ __all__ = ["summary", "limit_report", "describe", "simulation_outputs", "estimat
 SCENE_FPS = 30.0  # the animation's frame rate, lowered for long runs to stay within the scene's frame limit
 
 
-def summary(result: SimulationResult, scenario: str, controller: str, params: str | None) -> dict[str, Any]:
-    """The JSON summary of a run (the shape other tools read: keys scenario, controller, params,
+def summary(result: SimulationResult, scenario: str, controller: str, params: str | None,
+            model: str | None = None) -> dict[str, Any]:
+    """The JSON summary of a run (the shape other tools read: keys scenario, controller, model, params,
     duration_s, wall_time_s, steps, joints [per joint: name, digit, max_abs_err_after_1s_deg,
-    settle_time_s, rms_err_deg, peak_torque_Nm], all_below_1deg_after_1s, integrator, rejected_steps)."""
+    settle_time_s, rms_err_deg, peak_torque_Nm], all_below_1deg_after_1s, integrator, rejected_steps).
+    ``model`` is computed torque's "nominal" or "true", ``None`` for laws that read no parameter value."""
     metrics = result.metrics()
-    return {"scenario": scenario, "controller": controller, "params": params,
+    return {"scenario": scenario, "controller": controller, "model": model, "params": params,
             "duration_s": float(result.t[-1] - result.t[0]), "wall_time_s": result.metadata["wall_time_s"],
             "steps": result.metadata["steps"],
             "joints": [{"name": m.name, "digit": m.digit, "max_abs_err_after_1s_deg": m.max_abs_err_after_1s_deg,
@@ -63,7 +65,8 @@ def describe(outcome: Outcome, hand: Hand, config: SimulateConfig) -> tuple[dict
         :func:`~prosthand.experiment.identifiable_estimates` (``None`` when nothing was estimated).
     """
     params = config.params if config.controller == "adaptive" else None
-    info = summary(outcome.result, outcome.scenario, config.controller, params)
+    model = config.model if config.controller == "computed-torque" else None
+    info = summary(outcome.result, outcome.scenario, config.controller, params, model)
     info["plan_limit_violations"] = limit_report(outcome.plan, hand)
     return info, identifiable_estimates(outcome.result, hand)
 
@@ -163,7 +166,9 @@ def simulate_to_folder(hand: Hand, config: SimulateConfig = SimulateConfig(), ou
                        report: Callable[[dict[str, Any], Any], None] | None = None) -> FolderRun:
     """Run `config` on `hand` and write every output into the folder `out` (what ``prosthand simulate`` does).
 
-    The folder is checked and the previous run set aside before the simulation starts (see
+    The run is assembled and checked first (:func:`~prosthand.experiment.assemble`: a bad name or
+    value is refused before the folder is touched), then the folder is checked and the previous
+    run set aside before the simulation starts (see
     :mod:`prosthand.run_folder`); on a simulation fault the results so far are written as
     ``results_partial.npz`` and ``.csv`` and the record says ``"failed"``.
 
@@ -180,10 +185,11 @@ def simulate_to_folder(hand: Hand, config: SimulateConfig = SimulateConfig(), ou
         SimulationError: The run failed; the message names the partial results' files.
         ConfigError, InputError: Invalid configuration for this hand.
     """
+    experiment = assemble(hand, config)  # every check that needs no simulation, before the folder is touched
     with RunFolder(out, simulation_outputs(hand, config, scene=scene), command="simulate",
                    bytes_needed=estimate_output_bytes(hand, config), metadata={"config": config.to_dict()}) as folder:
         try:
-            outcome = run(hand, config, progress=progress)
+            outcome = experiment.run(progress)
         except SimulationError as exc:
             raise _save_partial(folder, exc) from None
         info, estimates = describe(outcome, hand, config)

@@ -118,6 +118,17 @@ def test_a_subfolder_named_like_an_output_keeps_the_previous_run(previous, capsy
     assert _digests(out) == before
 
 
+@pytest.mark.parametrize("args,key", [(["--mass-scale", "pinky=3"], "pinky"),
+                                      (["--config", "PLAN"], "plan.pinky")])
+def test_a_bad_name_for_this_hand_is_refused_before_the_folder_is_touched(previous, capsys, tmp_path, args, key):
+    out, before = previous
+    plan = tmp_path / "plan.toml"
+    plan.write_text("[plan.pinky]\nend = [0.02, 0.06]\n")
+    code, _, err = _simulate(["--out", str(out), *[str(plan) if a == "PLAN" else a for a in args]], capsys)
+    assert code == 2 and key in err and err.count("\n") == 1
+    assert _digests(out) == before and is_complete(out)
+
+
 def test_too_little_free_space_keeps_the_previous_run(previous, capsys, monkeypatch):
     out, before = previous
     monkeypatch.setattr(run_folder_module.shutil, "disk_usage", lambda path: type("U", (), {"free": 1000})())

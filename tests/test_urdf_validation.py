@@ -162,9 +162,9 @@ def test_text_input_names_string():
 
 
 def test_unreadable_files(tmp_path):
-    with pytest.raises(URDFError, match="cannot read the file"):
+    with pytest.raises(URDFError, match="missing.urdf: cannot be read"):
         load_hand(tmp_path / "missing.urdf")
-    with pytest.raises(URDFError, match="not a regular file"):
+    with pytest.raises(URDFError, match="is a folder; expected a regular file"):
         load_hand(tmp_path)
     with pytest.raises(URDFError, match="embedded null byte"):
         load_hand(str(tmp_path / "a\x00b.urdf"))
@@ -175,6 +175,24 @@ def test_unreadable_files(tmp_path):
         f.truncate(MAX_BYTES + 1)
     with pytest.raises(URDFError, match=f"{MAX_BYTES + 1} bytes"):
         load_hand(big)
+
+
+def test_urdf_fifo_and_growing_file_are_refused(tmp_path, monkeypatch):
+    """A FIFO (no writer: open() would block) is refused unopened, in a subprocess guarding a hang; a file
+    growing past MAX_BYTES after fstat is read no further than MAX_BYTES + 1 bytes, then refused."""
+    fifo = tmp_path / "hand.urdf"
+    os.mkfifo(fifo)
+    script = ("from prosthand.model.urdf import read_urdf\nfrom prosthand.errors import URDFError\n"
+              f"try:\n    read_urdf({str(fifo)!r})\nexcept URDFError as exc:\n    print(exc)")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert done.stdout.strip() == f"{fifo}: is a FIFO (named pipe); expected a regular file", done.stderr
+    growing = tmp_path / "growing.urdf"
+    growing.write_bytes(b" " * (MAX_BYTES + 100))
+    real_fstat = os.fstat
+    monkeypatch.setattr("prosthand._reading.os.fstat",  # fstat saw 10 bytes: the file grew since
+                        lambda fd: os.stat_result(tuple(real_fstat(fd))[:6] + (10,) + tuple(real_fstat(fd))[7:]))
+    with pytest.raises(URDFError, match=f"growing.urdf: grew over {MAX_BYTES} bytes while read; URDFs over"):
+        read_urdf(growing)
 
 
 def test_too_many_links():

@@ -22,12 +22,32 @@ import sys
 import time
 from pathlib import Path
 
-from ..config import CONTROLLERS, PARAMS, load_config
+from ..config import CONTROLLERS, MODELS, PARAMS, load_config
 from ..experiment import run
 from ..model import load_hand
 from ..outputs import describe, simulate_to_folder
 from .._files import output_path
 from . import natural_number, positive_number
+
+
+def mass_scale(text: str) -> float | dict[str, float]:
+    """An argparse type: ``X`` (every body) or ``NAME=X[,NAME=X...]`` (digits or bodies, checked against
+    the hand when the run starts), each X a positive decimal number (:func:`positive_number`)."""
+    if "=" not in text:
+        return positive_number(text)
+    scales: dict[str, float] = {}
+    for entry in text.split(","):
+        name, _, value = entry.partition("=")
+        if not name or not value:
+            raise argparse.ArgumentTypeError(f"expected X or NAME=X[,NAME=X...] (a digit or body of the hand), "
+                                             f"got '{text}'")
+        if name in scales:
+            raise argparse.ArgumentTypeError(f"'{name}' is given twice in '{text}'")
+        try:
+            scales[name] = positive_number(value)
+        except argparse.ArgumentTypeError as exc:
+            raise argparse.ArgumentTypeError(f"{name}: {exc}") from None
+    return scales
 
 
 def add_parser(sub) -> None:
@@ -41,8 +61,12 @@ def add_parser(sub) -> None:
                    help="adaptive law's parameters: Pinocchio's 10 per body, or the closed-form base set")
     p.add_argument("--duration", type=positive_number, default=None, metavar="S", help="simulated time, s (default 20)")
     p.add_argument("--config", metavar="FILE.toml", default=None, help="gains, plan, perturbations (see prosthand.config)")
-    p.add_argument("--mass-scale", type=positive_number, default=None, metavar="X",
-                   help="scale every true mass and inertia by X (the controller is not told)")
+    p.add_argument("--model", choices=MODELS, default=None,
+                   help="computed torque's model: nominal, the URDF as given (default), or true, the perturbed "
+                        "plant's")
+    p.add_argument("--mass-scale", type=mass_scale, action="append", default=None, metavar="X|NAME=X,...",
+                   help="scale every true mass and inertia by X, or those of digits and bodies (little=3,"
+                        "little_distal=0.5; repeatable); replaces the configuration's (the controller is not told)")
     p.add_argument("--seed", type=natural_number, default=None, help="seed of the measurement noise")
     p.add_argument("--out", default="prosthand-out", metavar="DIR", help="output folder (default ./prosthand-out)")
     p.add_argument("--no-files", action="store_true", help="write nothing, print only")
@@ -102,8 +126,8 @@ def print_table(info: dict, estimates) -> None:
 
 
 def run_command(args: argparse.Namespace) -> int:
-    config = load_config(args.config).with_options(controller=args.controller, params=args.params,
-                                                   duration=args.duration, seed=args.seed,
+    config = load_config(args.config).with_options(controller=args.controller, model=args.model,
+                                                   params=args.params, duration=args.duration, seed=args.seed,
                                                    mass_scale=args.mass_scale)
     out = None if args.no_files else output_path(args.out, "--out")
     hand = load_hand(args.urdf, lenient_inertia=args.lenient_inertia)

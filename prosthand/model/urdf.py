@@ -15,7 +15,9 @@ file, the element and the value.
 
 What is refused, and why:
 
-* unreadable files, files over :data:`MAX_BYTES`, empty files, bytes that are not
+* unreadable files, anything but a regular file (a FIFO, a device or a folder is refused
+  without being opened for a blocking read), files over :data:`MAX_BYTES` (and no more than
+  that is ever read: a file growing meanwhile is refused), empty files, bytes that are not
   UTF-8 (URDF files are UTF-8), malformed XML, a root element other than
   ``<robot>``, a ``version`` other than 1.0 to 1.2;
 * any ``<!DOCTYPE``/``<!ENTITY`` (entity expansion is a denial-of-service vector
@@ -86,6 +88,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._reading import read_regular
 from ..errors import URDFError, URDFWarning
 
 __all__ = ["URDFDescription", "LinkSpec", "JointSpec", "MeshSpec", "read_urdf", "parse_urdf",
@@ -221,24 +224,28 @@ class URDFDescription:
 def read_urdf(path: str | os.PathLike[str], *, lenient_inertia: bool = False) -> URDFDescription:
     """Read and validate the URDF file at `path` (`lenient_inertia`: see the module docstring).
 
+    Only a regular file of at most :data:`MAX_BYTES` is read, and no more than that (a FIFO, a
+    device or a folder is refused without blocking, a file that grows meanwhile is refused: see
+    :mod:`prosthand._reading`).
+
     Raises:
         URDFError: The file cannot be read or is not a valid fixed-base URDF.
     """
     try:
-        p = Path(path)
+        name = str(Path(path))
     except TypeError:
-        raise URDFError(_show(path), f"expected a file path, got {type(path).__name__}", value=path) from None
+        name = _show(path)  # read_regular refuses it: "expected a file path, got int"
+    shown = name if name.isprintable() else _show(name)  # one line whatever the path holds
+
+    def bad(message: str) -> URDFError:
+        return URDFError(shown, message, value=path)
+
+    data = read_regular(path, MAX_BYTES, bad, what="URDFs")
     try:
-        size = p.stat().st_size
-        if not p.is_file():
-            raise URDFError(str(p), "not a regular file")
-        if size > MAX_BYTES:
-            raise URDFError(str(p), f"file is {size} bytes; URDFs over {MAX_BYTES} bytes are refused")
-        data = p.read_bytes()
-        base_dir = p.resolve().parent
-    except (OSError, RuntimeError, ValueError) as exc:  # a symlink loop in resolve(); a NUL in the path
-        raise URDFError(_show(p), f"cannot read the file ({getattr(exc, 'strerror', None) or exc})") from None
-    return parse_urdf(data, path=str(p), base_dir=base_dir, lenient_inertia=lenient_inertia)
+        base_dir = Path(path).resolve().parent
+    except (OSError, RuntimeError) as exc:  # a symlink loop met by resolve()
+        raise bad(f"cannot be read ({getattr(exc, 'strerror', None) or exc})") from None
+    return parse_urdf(data, path=name, base_dir=base_dir, lenient_inertia=lenient_inertia)
 
 
 def parse_urdf(data: bytes | str, *, path: str = "<string>", base_dir: Path | None = None,

@@ -2,8 +2,8 @@
 
 from .plant import Disturbance, Perturbation, PlantOptions, perturbed_hand
 from .result import ERROR_BOUND_DEG, JointMetrics, SimulationResult
-from .simulator import SampledControlWarning, SimulationOptions, sampled_stability, simulate
+from .simulator import SampledControlWarning, SimulationOptions, check_simulation, sampled_stability, simulate
 
-__all__ = ["simulate", "SimulationOptions", "SimulationResult", "JointMetrics", "ERROR_BOUND_DEG",
+__all__ = ["simulate", "check_simulation", "SimulationOptions", "SimulationResult", "JointMetrics", "ERROR_BOUND_DEG",
            "PlantOptions", "Perturbation", "Disturbance", "perturbed_hand", "sampled_stability",
            "SampledControlWarning"]

@@ -46,7 +46,7 @@ from .plant import PlantOptions
 from .reference import ReferenceTable, sample_checked
 from .result import SimulationResult
 
-__all__ = ["SimulationOptions", "JointReference", "simulate", "sampled_stability", "SampledControlWarning",
+__all__ = ["SimulationOptions", "JointReference", "simulate", "check_simulation", "sampled_stability", "SampledControlWarning",
            "MIN_DURATION", "MAX_DURATION", "MIN_TOLERANCE", "MIN_STEP", "MAX_STEPS", "MAX_ARRAY_BYTES",
            "MAX_INITIAL_ANGLE", "MAX_SPEED"]
 
@@ -334,17 +334,8 @@ def simulate(plant_hand: Hand, controller: Controller, plan: JointReference,
         InputError: An argument of the wrong type, or a plan whose references are non-finite or of
             another shape.
     """
-    expect_type("plant_hand", plant_hand, Hand, "a prosthand.Hand (the plant, e.g. prosthand.load_hand())")
-    expect_type("controller", controller, Controller, "a prosthand.control.Controller")
-    expect_type("options", options, SimulationOptions, "a SimulationOptions")
-    expect_type("plant", plant, PlantOptions, "a PlantOptions")
+    t0, q0, v0 = check_simulation(plant_hand, controller, plan, options, plant)
     nv = plant_hand.nv
-    if controller.nv != nv:
-        raise ConfigError("controller", f"controls {controller.nv} joints, the plant has {nv}")
-    t0 = _start_time(plan)
-    q0, v0 = _initial("q0", options.q0, nv), _initial("v0", options.v0, nv)
-    ns = controller.initial_state().size
-    _check_memory(options, nv, ns, noisy=plant.noise_q > 0 or plant.noise_v > 0)
     rng = np.random.default_rng(options.seed)
     run = _sampled if options.control == "sampled" else _continuous
     started = time.perf_counter()
@@ -372,6 +363,31 @@ def simulate(plant_hand: Hand, controller: Controller, plan: JointReference,
         message, t_fault, joint = fault
         raise SimulationError(message, time=t_fault, joint=joint, partial=result)
     return result
+
+
+def check_simulation(plant_hand: Hand, controller: Controller, plan: JointReference,
+                     options: SimulationOptions = SimulationOptions(),
+                     plant: PlantOptions = PlantOptions()) -> tuple[float, np.ndarray, np.ndarray]:
+    """Every check :func:`simulate` makes before it starts (arguments, sizes, initial state, memory budgets).
+
+    Returns:
+        (t0, q0, v0): the plan's start time, s, and the initial state, (nv,) rad and rad/s.
+
+    Raises:
+        ConfigError, InputError: As :func:`simulate`, without simulating.
+    """
+    expect_type("plant_hand", plant_hand, Hand, "a prosthand.Hand (the plant, e.g. prosthand.load_hand())")
+    expect_type("controller", controller, Controller, "a prosthand.control.Controller")
+    expect_type("options", options, SimulationOptions, "a SimulationOptions")
+    expect_type("plant", plant, PlantOptions, "a PlantOptions")
+    nv = plant_hand.nv
+    if controller.nv != nv:
+        raise ConfigError("controller", f"controls {controller.nv} joints, the plant has {nv}")
+    t0 = _start_time(plan)
+    q0, v0 = _initial("q0", options.q0, nv), _initial("v0", options.v0, nv)
+    ns = controller.initial_state().size
+    _check_memory(options, nv, ns, noisy=plant.noise_q > 0 or plant.noise_v > 0)
+    return t0, q0, v0
 
 
 def _start_time(plan) -> float:
