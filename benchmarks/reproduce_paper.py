@@ -4,8 +4,9 @@
 Runs the paper's 20 s scenario (Table 1 plan, q(0) = 0, pi_hat(0) = 0) on the
 embedded hand with the adaptive law on both parameterisations, with the plant's
 masses and inertias scaled by 0.5, 1 and 2 (unchanged gains), and the two
-baselines: computed torque with the true model (eq. 31) and PD (the adaptive
-law's feedback without its model). Also REFERENCE.md's slower adaptation
+baselines: computed torque (eq. 31) on the nominal model, the URDF as given (and,
+with the little finger three times heavier, also on the true plant's model), and
+PD (the adaptive law's feedback without its model). Also REFERENCE.md's slower adaptation
 (Gamma^-1 = 1e-3), which fails the claim with doubled masses.
 
 Usage::
@@ -32,7 +33,10 @@ CASES = [
     ("adaptive, base (28)", SimulateConfig(params="base"), 2.0),
     ("adaptive, base, Gamma^-1 = 1e-3", SimulateConfig(params="base", gains=GainsConfig(Gamma_inv=1e-3)), 1.0),
     ("adaptive, base, Gamma^-1 = 1e-3", SimulateConfig(params="base", gains=GainsConfig(Gamma_inv=1e-3)), 2.0),
-    ("computed torque (true model)", SimulateConfig(controller="computed-torque"), 1.0),
+    ("computed torque (nominal model)", SimulateConfig(controller="computed-torque"), 1.0),
+    ("computed torque (nominal model)", SimulateConfig(controller="computed-torque"), {"little": 3.0}),
+    ("computed torque (true model)", SimulateConfig(controller="computed-torque", model="true"), {"little": 3.0}),
+    ("adaptive, standard (140)", SimulateConfig(), {"little": 3.0}),
     ("PD (no model)", SimulateConfig(controller="pd"), 1.0),
 ]
 
@@ -61,10 +65,17 @@ def main() -> int:
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         settle = "never" if r["worst_settle_s"] is None else f"{r['worst_settle_s']:.2f} s"
-        print(f"| {r['controller']} | x{r['mass_scale']:g} | {r['worst_err_after_1s_deg']:.3f} deg ({r['worst_joint']}) "
+        print(f"| {r['controller']} | {_masses(r['mass_scale'])} | {r['worst_err_after_1s_deg']:.3f} deg ({r['worst_joint']}) "
               f"| {'yes' if r['all_below_1deg_after_1s'] else 'no'} | {settle} | {r['peak_torque_Nm']:.3f} N m "
               f"| {r['wall_s']:.2f} s | {r['steps']} |")
     return 0
+
+
+def _masses(scale) -> str:
+    """x2, or "little x3" for a per-digit scale."""
+    if isinstance(scale, dict):
+        return ", ".join(f"{name} x{value:g}" for name, value in scale.items())
+    return f"x{scale:g}"
 
 
 if __name__ == "__main__":

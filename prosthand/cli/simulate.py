@@ -97,6 +97,7 @@ class _Progress:
 def print_table(info: dict, estimates) -> None:
     print(f"{info['scenario']} scenario, {info['controller']} control"
           + (f" ({info['params']} parameters)" if info["params"] else "")
+          + (f" ({info['model']} model)" if info.get("model") else "")
           + f": {info['duration_s']:.3g} s simulated in {info['wall_time_s']:.2f} s wall, {info['steps']} steps")
     wj = max(14, *(len(j["name"]) + 2 for j in info["joints"]))
     wd = max(8, *(len(j["digit"]) + 2 for j in info["joints"]))
