@@ -28,7 +28,7 @@ from .run_folder import RECORD, RunFolder
 from .simulation import ERROR_BOUND_DEG, SimulationResult
 
 __all__ = ["summary", "limit_report", "describe", "simulation_outputs", "estimate_output_bytes",
-           "write_simulation", "simulate_to_folder", "FolderRun", "SCENE_FPS", "scene_fps"]
+           "write_simulation", "summary_bytes", "simulate_to_folder", "FolderRun", "SCENE_FPS", "scene_fps"]
 
 SCENE_FPS = 30.0  # the animation's frame rate, lowered for long runs to stay within the scene's frame limit
 
@@ -118,11 +118,12 @@ def write_simulation(folder: RunFolder, result: SimulationResult, info: dict[str
     """Write every output file of a finished run into `folder` (each atomically, each recorded).
 
     The results come first (``results.npz``, ``results.csv``, ``estimates.csv``), then the plots and
-    the scene, ``summary.json`` last, its ``outputs`` listing every file (the record included).
-    The caller marks the run complete (:meth:`RunFolder.complete`).
+    the scene; `info`'s ``outputs`` then lists every file, ``summary.json`` and the record included.
+    The caller writes ``summary.json`` and marks the run complete in one step:
+    ``folder.complete(summary_bytes(info))``.
 
     Returns:
-        The paths written, ``summary.json`` last.
+        The paths written.
     """
     from .plots import plot_all
 
@@ -140,8 +141,12 @@ def write_simulation(folder: RunFolder, result: SimulationResult, info: dict[str
                                                   fps=fps)))
     summary_path = folder.path("summary.json")
     info["outputs"] = [str(p) for p in [*written, summary_path, folder.folder / RECORD]]
-    written.append(folder.write("summary.json", (json.dumps(info, indent=2) + "\n").encode()))
     return written
+
+
+def summary_bytes(info: dict[str, Any]) -> bytes:
+    """``summary.json``'s content: `info` as indented JSON."""
+    return (json.dumps(info, indent=2) + "\n").encode()
 
 
 @dataclass(frozen=True)
@@ -186,7 +191,7 @@ def simulate_to_folder(hand: Hand, config: SimulateConfig = SimulateConfig(), ou
         ConfigError, InputError: Invalid configuration for this hand.
     """
     experiment = assemble(hand, config)  # every check that needs no simulation, before the folder is touched
-    with RunFolder(out, simulation_outputs(hand, config, scene=scene), command="simulate",
+    with RunFolder(out, simulation_outputs(hand, config, scene=scene), command="simulate", final="summary.json",
                    bytes_needed=estimate_output_bytes(hand, config), metadata={"config": config.to_dict()}) as folder:
         try:
             outcome = experiment.run(progress)
@@ -196,7 +201,7 @@ def simulate_to_folder(hand: Hand, config: SimulateConfig = SimulateConfig(), ou
         if report is not None:
             report(info, estimates)
         write_simulation(folder, outcome.result, info, estimates, hand, scene=scene)
-        folder.complete()
+        folder.complete(summary_bytes(info))
     return FolderRun(outcome, info, estimates, folder.files)
 
 

@@ -22,16 +22,27 @@ The rules, in the order a run applies them:
 4. **The previous run is set aside, not deleted**, before the new run starts: a complete previous
    run's files move (renames, no copy) into ``DIR/prosthand-previous-run/``, with a copy of its
    record. The record says ``"status": "starting"`` while it does so, ``"running"`` while the run
-   works. Only when the new run
-   has written every file (``summary.json`` last) does the record say ``"complete"``, and only then
-   is the previous run deleted. A run that fails (a simulation fault: its partial results are
+   works. Only when the new run has written every file (``summary.json`` last) does the record
+   say ``"complete"``, and only then is the previous run deleted. A run that fails (a simulation fault: its partial results are
    written), is interrupted (Ctrl-C, SIGTERM) or killed (SIGKILL, out of memory: the record still
    says "running", and no process holds the lock) leaves the previous complete run in
    ``prosthand-previous-run/``, untouched; the next run into the folder removes the failed run's
    files and keeps that previous run.
 
+Two more rules make an interrupted run recoverable at any moment. The record names every file
+the run may write (``planned``) and when it started (``started_epoch``): a file at such a name
+that appeared after that start is the unfinished run's own, even if it was killed before it
+could record it (no other file was at those names when it started), and the next run removes it.
+And the file named ``final`` (``summary.json``) is written only by :meth:`RunFolder.complete`,
+just before the record says complete; an interrupted run removes it again.
+
 So a folder holds a finished run exactly when its record's ``status`` is ``"complete"``
-(:func:`read_record` reads it, :func:`is_complete` says so); its ``summary.json`` exists only then.
+(:func:`read_record` reads it, :func:`is_complete` also checks every listed file's hash): the
+record decides. ``summary.json`` is moved aside first and written last, so it stands beside a
+record that is not complete only when a run was killed within milliseconds of its start or its end.
+A record is trusted only as far as its names go: every name it lists must be a flat file name
+(no folders, no ``..``), so a hand-written record can never make prosthand touch a file outside
+its folder.
 """
 
 from __future__ import annotations
@@ -43,14 +54,16 @@ import json
 import os
 import shutil
 import stat
+import time
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 from ._files import describe_kind, ensure_folder, remove_stale_temporaries, write_atomic
+from ._reading import read_regular
 from .errors import OutputError
 
-__all__ = ["RunFolder", "read_record", "is_complete", "RECORD", "PREVIOUS", "FORMAT"]
+__all__ = ["RunFolder", "read_record", "is_complete", "flat_name_problem", "RECORD", "PREVIOUS", "FORMAT"]
 
 RECORD = "prosthand-run.json"
 PREVIOUS = "prosthand-previous-run"
@@ -83,12 +96,63 @@ def _matches(path: Path, record: dict[str, Any]) -> bool:
         return False
 
 
+def flat_name_problem(name: Any) -> str | None:
+    """Why `name` cannot be an output file's name (``None`` when it can): a flat file name, not starting with
+    ``.``, without separators or NUL, at most 255 bytes, other than the record's and the previous run's."""
+    if not isinstance(name, str) or not name:
+        return "expected a non-empty string"
+    if name in (RECORD, PREVIOUS) or name.startswith(".") or "/" in name or "\0" in name \
+            or (os.altsep and os.altsep in name) or len(name.encode("utf-8", "surrogatepass")) > 255:
+        return f"'{name}' is not a flat file name (no folders, not starting with '.', at most 255 bytes)"
+    return None
+
+
+def _check_entries(entries: Any, where: str) -> None:
+    """A record's file list: each entry a flat name, its size and SHA-256; no name twice."""
+    if not isinstance(entries, list):
+        raise ValueError(f"{where} is not a list")
+    seen: set[str] = set()
+    for entry in entries:
+        if not isinstance(entry, dict):
+            raise ValueError(f"{where} holds {entry!r}, not a file entry")
+        problem = flat_name_problem(entry.get("name"))
+        if problem:
+            raise ValueError(f"{where}: {problem}")
+        size, digest = entry.get("bytes"), entry.get("sha256")
+        if isinstance(size, bool) or not isinstance(size, int) or size < 0 or not (
+                isinstance(digest, str) and len(digest) == 64 and all(c in "0123456789abcdef" for c in digest)):
+            raise ValueError(f"{where}: '{entry['name']}' lacks a size or a SHA-256")
+        if entry["name"] in seen:
+            raise ValueError(f"{where}: '{entry['name']}' is listed twice")
+        seen.add(entry["name"])
+
+
+def _check_record(data: Any) -> None:
+    """Raise ValueError unless `data` is a run record of :data:`FORMAT` (names flat, entries complete)."""
+    if not (isinstance(data, dict) and data.get("format") == FORMAT):
+        raise ValueError(f"not of the format {FORMAT}")
+    if not isinstance(data.get("status"), str):
+        raise ValueError("no status")
+    _check_entries(data.get("files"), "its files")
+    planned = data.get("planned", [])
+    if not isinstance(planned, list) or any(flat_name_problem(n) for n in planned):
+        raise ValueError("its planned names are not flat file names")
+    if not isinstance(data.get("started_epoch", 0.0), (int, float)) or isinstance(data.get("started_epoch"), bool):
+        raise ValueError("its start time is not a number")
+    previous = data.get("previous")
+    if previous is not None:
+        if not isinstance(previous, dict):
+            raise ValueError("its 'previous' entry is not a run")
+        _check_entries(previous.get("files"), "its previous run's files")
+
+
 def read_record(folder: str | os.PathLike[str]) -> dict[str, Any] | None:
     """The run record of `folder` (``None`` when it has none).
 
     Raises:
         OutputError: ``prosthand-run.json`` is there but is not a prosthand run record (not a
-            regular file, too large, not JSON, or of another format).
+            regular file, too large, not JSON, of another format, or listing names that are not
+            flat file names: a record never makes prosthand touch a file outside its folder).
     """
     path = Path(folder) / RECORD
     try:
@@ -97,25 +161,29 @@ def read_record(folder: str | os.PathLike[str]) -> dict[str, Any] | None:
         return None
     except OSError as exc:
         raise OutputError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+
+    def refuse(message: str) -> OutputError:
+        return OutputError(f"{path}: {message}; it is not a prosthand run record, and the folder is left as it is: "
+                           "move the file or choose another output folder")
+
     if not stat.S_ISREG(mode):
-        raise OutputError(f"{path}: is {describe_kind(mode)}, not a prosthand run record; move it or choose another "
-                          "output folder")
+        raise refuse(f"is {describe_kind(mode)}")
+    text = read_regular(path, _RECORD_MAX_BYTES, refuse, what="run records")
     try:
-        with open(path, "rb") as stream:
-            text = stream.read(_RECORD_MAX_BYTES + 1)
-        if len(text) > _RECORD_MAX_BYTES:
-            raise ValueError(f"larger than {_RECORD_MAX_BYTES} bytes")
         data = json.loads(text.decode("utf-8"))
-        if not (isinstance(data, dict) and data.get("format") == FORMAT and isinstance(data.get("files"), list)
-                and all(isinstance(f, dict) and isinstance(f.get("name"), str) for f in data["files"])):
-            raise ValueError(f"not of the format {FORMAT}")
-        previous = data.get("previous")
-        if previous is not None and not (isinstance(previous, dict) and isinstance(previous.get("files"), list)):
-            raise ValueError("its 'previous' entry is not a run")
-    except (OSError, ValueError) as exc:  # JSON and Unicode errors are ValueErrors
-        raise OutputError(f"{path}: is not a prosthand run record ({exc}); the folder is left as it is: move the "
-                          "file or choose another output folder") from None
+        _check_record(data)
+    except ValueError as exc:  # JSON and Unicode errors are ValueErrors
+        raise refuse(str(exc)) from None
     return data
+
+
+def _is_record_of(prev_folder: Path, previous: dict[str, Any]) -> bool:
+    """``prev_folder/prosthand-run.json`` is the record copy of the run `previous` describes (same start)."""
+    try:
+        copy = read_record(prev_folder)
+    except OutputError:
+        return False
+    return copy is not None and copy.get("started") == previous.get("started")
 
 
 def is_complete(folder: str | os.PathLike[str]) -> bool:
@@ -155,14 +223,16 @@ class RunFolder:
     """
 
     def __init__(self, path: str | os.PathLike[str], planned: Iterable[str], *, command: str,
-                 bytes_needed: int = 0, metadata: dict[str, Any] | None = None) -> None:
+                 bytes_needed: int = 0, metadata: dict[str, Any] | None = None, final: str | None = None) -> None:
         self._given = path
         self.planned = tuple(dict.fromkeys(planned))
         for name in self.planned:
-            if not name or name in (".", "..", RECORD, PREVIOUS) or "/" in name or "\0" in name \
-                    or (os.altsep and os.altsep in name) or name.startswith("."):
-                raise OutputError(f"'{name}' cannot be an output file name (a flat name not starting with '.', "
-                                  f"other than {RECORD} and {PREVIOUS})")
+            problem = flat_name_problem(name)
+            if problem:
+                raise OutputError(f"cannot be an output file's name: {problem}")
+        if final is not None and final not in self.planned:
+            raise OutputError(f"the final file '{final}' is not one of the planned outputs")
+        self.final = final
         self.command = command
         self.bytes_needed = int(bytes_needed)
         self.metadata = dict(metadata or {})
@@ -173,7 +243,10 @@ class RunFolder:
 
     # entering: the checks, then setting the previous run aside ------------------------------------
     def __enter__(self) -> "RunFolder":
-        self.folder = ensure_folder(self._given)
+        folder = ensure_folder(self._given)
+        if folder.name == PREVIOUS:
+            raise OutputError(f"{folder} is where prosthand keeps a previous run; choose another output folder")
+        self.folder = folder
         self._acquire_lock()
         try:
             self._prepare()
@@ -207,46 +280,77 @@ class RunFolder:
 
     def _prepare(self) -> None:
         folder = self.folder
+        prev_folder = folder / PREVIOUS
         remove_stale_temporaries(folder)
+        if os.path.isdir(prev_folder) and not os.path.islink(prev_folder):
+            remove_stale_temporaries(prev_folder)
         old = read_record(folder)
+        old_status = (old or {}).get("status")
         old_files = list(old["files"]) if old else []
         old_previous = (old or {}).get("previous") or None
         current = {f["name"]: f for f in old_files if _matches(folder / f["name"], f)}
-        # the previous run's files still at the top: a run killed while it set them aside
-        pending = {f["name"]: f for f in (old_previous or {}).get("files", [])
-                   if f["name"] not in current and _matches(folder / f["name"], f)}
+        taken = self._taken_over(old, current) if old_status != "complete" else {}
+        # a run killed while it set the previous run aside left some of that run's files at the top
+        pending = {f["name"]: f for f in old_previous["files"]
+                   if f["name"] not in current and _matches(folder / f["name"], f)} \
+            if old_status == "starting" and old_previous else {}
         listed = {f["name"] for f in old_files}
         for name in self.planned:
-            self._check_name(folder / name, name in current or name in pending, name in listed)
-        prev_folder = folder / PREVIOUS
+            self._check_name(folder / name, name in current or name in pending or name in taken, name in listed)
         prev_found = self._check_previous(prev_folder, old_previous)
         self._check_space()
-        if old is not None and old.get("status") == "complete":
-            # the old run is set aside; a leftover previous run (its deletion was cut short) goes first
+        if old_status == "complete":
+            # the old run is set aside (summary.json first: it never stays beside a part of the files);
+            # a leftover previous run (its deletion was cut short) goes first
             for path in prev_found:
                 path.unlink(missing_ok=True)
-            to_delete, to_move = list(pending.values()), list(current.values())
+            to_delete = list(pending.values())
+            to_move = sorted(current.values(), key=lambda f: f["name"] != "summary.json")
             previous = {"folder": PREVIOUS, **{k: old.get(k) for k in ("command", "status", "started", "finished")},
                         "files": to_move} if to_move else None
         else:
             # a failed, interrupted or killed run: its files go, the last complete run stays set aside
-            to_delete, to_move = list(current.values()), list(pending.values())
-            previous = old_previous
+            to_delete, to_move = [*current.values(), *taken.values()], list(pending.values())
+            previous = old_previous if prev_found or pending else None
         self._record = {"format": FORMAT, "command": self.command, "status": "starting", "pid": os.getpid(),
-                        "started": _now(), "finished": None, "reason": None,
-                        "files": to_delete, "previous": previous, "metadata": self.metadata}
+                        "started": _now(), "started_epoch": time.time(), "finished": None, "reason": None,
+                        "planned": list(self.planned), "files": to_delete, "previous": previous,
+                        "metadata": self.metadata}
         self._save_record()  # the first write: it proves the folder writable, and lists what follows
-        for entry in to_delete:
-            (folder / entry["name"]).unlink(missing_ok=True)
-        if to_move:
-            prev_folder.mkdir(exist_ok=True)
-            if old.get("status") == "complete":
-                write_atomic(prev_folder / RECORD, (json.dumps(old, indent=2) + "\n").encode())
-            for entry in to_move:
-                os.replace(folder / entry["name"], prev_folder / entry["name"])
+        try:
+            for entry in to_delete:
+                (folder / entry["name"]).unlink(missing_ok=True)
+            if to_move:
+                prev_folder.mkdir(exist_ok=True)
+                if old_status == "complete":
+                    write_atomic(prev_folder / RECORD, (json.dumps(old, indent=2) + "\n").encode())
+                for entry in to_move:
+                    os.replace(folder / entry["name"], prev_folder / entry["name"])
+        except OSError as exc:
+            raise OutputError(f"cannot set the previous run in {folder} aside ({exc.strerror or exc}); nothing of it "
+                              f"is lost: its record {folder / RECORD} lists where each file is") from None
         self.status = "running"
         self._record.update(files=[], status="running")
         self._save_record()
+
+    def _taken_over(self, old: dict[str, Any] | None, current: dict[str, dict[str, Any]]) -> dict[str, dict]:
+        """Files an unfinished run wrote but had not recorded yet: at a name it planned, made after it started.
+
+        (When that run started, no file but its own was at those names; one that appeared there since,
+        while it ran or after it was killed, is taken as its own.)
+        """
+        if not old or not isinstance(old.get("started_epoch"), (int, float)):
+            return {}
+        taken = {}
+        for name in old.get("planned", []):
+            path = self.folder / name
+            try:
+                info = os.lstat(path)
+            except OSError:
+                continue
+            if name not in current and stat.S_ISREG(info.st_mode) and info.st_mtime >= old["started_epoch"] - 1.0:
+                taken[name] = {"name": name, "bytes": info.st_size, "sha256": _file_record(path)["sha256"]}
+        return taken
 
     def _check_name(self, path: Path, ours: bool, listed: bool) -> None:
         try:
@@ -274,7 +378,7 @@ class RunFolder:
         found = []
         for entry in sorted(os.scandir(prev_folder), key=lambda e: e.name):
             path = Path(entry.path)
-            if entry.name == RECORD and entry.is_file(follow_symlinks=False):
+            if entry.name == RECORD and previous and _is_record_of(prev_folder, previous):
                 found.append(path)
             elif entry.name in records and _matches(path, records[entry.name]):
                 found.append(path)
@@ -318,7 +422,7 @@ class RunFolder:
 
     def previous_text(self) -> str:
         """"; the previous run is kept in DIR/prosthand-previous-run" when one is set aside, else ""."""
-        if self._record.get("previous"):
+        if self._record.get("previous") and (self.folder / PREVIOUS).is_dir():
             return f"; the previous run is kept in {self.folder / PREVIOUS}"
         return ""
 
@@ -331,8 +435,17 @@ class RunFolder:
         write_atomic(self.folder / RECORD, (json.dumps(self._record, indent=2) + "\n").encode())
 
     # leaving ------------------------------------------------------------------------------------------
-    def complete(self) -> None:
-        """Mark the run complete, then delete the previous run set aside in ``prosthand-previous-run/``."""
+    def complete(self, final: bytes | None = None) -> None:
+        """Mark the run complete, then delete the previous run set aside in ``prosthand-previous-run/``.
+
+        Args:
+            final: The content of the `final` file named when the folder was opened (e.g. the summary),
+                written here, just before the record says complete.
+        """
+        if (final is None) != (self.final is None):
+            raise OutputError(f"complete() takes the final file's content exactly when one was named ({self.final})")
+        if final is not None:
+            self.write(self.final, final)
         self._finish("complete", None)
         previous = self._record.get("previous")
         if previous:
@@ -341,7 +454,8 @@ class RunFolder:
                 path = prev_folder / entry["name"]
                 if _matches(path, entry):
                     path.unlink()
-            (prev_folder / RECORD).unlink(missing_ok=True)
+            if _is_record_of(prev_folder, previous):
+                (prev_folder / RECORD).unlink()
             try:
                 prev_folder.rmdir()
             except OSError:
@@ -360,15 +474,25 @@ class RunFolder:
         self._record.update(status=status, finished=_now(), reason=reason)
         self._save_record()
 
+    def _withdraw_final(self) -> None:
+        """Remove the final file of a run that did not complete: it only ever stands beside a complete record."""
+        if self.final is None:
+            return
+        entry = next((f for f in self._record.get("files", []) if f["name"] == self.final), None)
+        if entry is not None and _matches(self.folder / self.final, entry):
+            (self.folder / self.final).unlink()
+            self._record["files"] = [f for f in self._record["files"] if f["name"] != self.final]
+
     def __exit__(self, kind, exc, traceback) -> None:
         try:
             if self.status == "running":
                 interrupted = kind is not None and not issubclass(kind, Exception)
                 reason = "interrupted" if interrupted else (f"{exc}" if exc is not None else "ended without complete()")
                 try:
+                    self._withdraw_final()
                     self.fail(reason.splitlines()[0] if reason else "failed",
                               "interrupted" if interrupted else "failed")
-                except OutputError:
+                except (OutputError, OSError):
                     pass  # the disk refuses even the record: the exception in flight says why
         finally:
             self._release_lock()

@@ -190,7 +190,10 @@ def test_a_fault_keeps_the_partial_results_and_the_previous_run(previous, tmp_pa
 # 3. a killed run never reads as finished; 4. one run at a time; 6. SIGTERM ----------------------------
 def _start_and_wait_running(out: Path, *extra: str) -> subprocess.Popen:
     """A `prosthand simulate` subprocess, returned once its record says it is running (the old run set aside)."""
-    proc = subprocess.Popen(_command("simulate", "--quiet", "--duration", "20", *extra, "--out", str(out)),
+    slow = out.parent / "slow.toml"  # a tighter tolerance: seconds of simulation, so the signal lands in it
+    slow.write_text("[simulation]\ntolerance = 1e-6\n")
+    proc = subprocess.Popen(_command("simulate", "--quiet", "--duration", "20", "--config", str(slow), *extra,
+                                     "--out", str(out)),
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
@@ -210,10 +213,11 @@ def _start_and_wait_running(out: Path, *extra: str) -> subprocess.Popen:
 def test_a_killed_run_leaves_no_folder_that_reads_as_finished(previous, capsys, sig, status, line):
     out, before = previous
     proc = _start_and_wait_running(out)
+    status_lines = [l for l in open(f"/proc/{proc.pid}/status") if l.startswith(("SigBlk", "SigIgn", "SigCgt"))]
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
     if proc.returncode == 0:
-        pytest.skip("the run finished before the signal arrived")  # pragma: no cover - 20 s take ~2 s of work
+        pytest.skip(f"the run finished before the signal arrived: {err} {status_lines}")  # pragma: no cover - it simulates for seconds
     assert proc.returncode == status and "Traceback" not in err
     if line:
         assert err.count("\n") == 1 and line in err
@@ -402,3 +406,130 @@ def test_ctrl_c_during_start_up_is_one_line(delay):
     assert "Traceback" not in err and proc.returncode in (130, 0), err
     if proc.returncode == 130:
         assert err.strip().endswith("interrupted") and err.count("\n") == 1, err
+
+
+# what the adversarial review found: records, copies, kills while writing --------------------------------
+def _record_with(folder: Path, status: str, files: list[dict], previous: dict | None = None) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / RECORD).write_text(json.dumps({"format": "prosthand-run/1", "command": "simulate", "status": status,
+                                             "files": files, "previous": previous}))
+
+
+def _entry(name: str, path: Path) -> dict:
+    data = path.read_bytes()
+    return {"name": name, "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+
+
+@pytest.mark.parametrize("status", ["failed", "complete", "starting"])
+@pytest.mark.parametrize("form", ["../victim.txt", "ABSOLUTE", "sub/victim.txt"])
+def test_a_record_naming_files_outside_its_folder_is_refused(tmp_path, capsys, status, form):
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    out = tmp_path / "out"
+    name = str(victim) if form == "ABSOLUTE" else form
+    (out / "sub").mkdir(parents=True)
+    (out / "sub" / "victim.txt").write_text("precious")
+    entry = _entry(name, victim)
+    if status == "starting":
+        _record_with(out, status, [], previous={"files": [entry]})
+    else:
+        _record_with(out, status, [entry])
+    code, _, err = _simulate(["--out", str(out)], capsys)
+    assert code == 2 and "not a prosthand run record" in err and err.count("\n") == 1
+    assert victim.read_text() == "precious" and (out / "sub" / "victim.txt").read_text() == "precious"
+
+
+@pytest.mark.parametrize("files", [[1], [{}], [{"name": 5}], [{"name": "a\u0000b", "bytes": 1, "sha256": "0" * 64}],
+                                   [{"name": "x.png", "bytes": 1, "sha256": "0" * 64}] * 2, "all"])
+def test_malformed_records_are_one_line_refusals(tmp_path, capsys, files):
+    out = tmp_path / "out"
+    _record_with(out, "failed", files)
+    code, _, err = _simulate(["--out", str(out)], capsys)
+    assert code == 2 and "not a prosthand run record" in err and err.count("\n") == 1
+
+
+def _killed(folder: Path, planned: list[str], write: dict[str, bytes] | None = None) -> None:
+    """A run that set the previous one aside, wrote `write` without recording it, and was killed (no __exit__)."""
+    run = RunFolder(folder, planned, command="test").__enter__()
+    for name, data in (write or {}).items():
+        (folder / name).write_bytes(data)
+    run._release_lock()  # what the kernel does when the process dies
+
+
+def test_a_users_copy_of_a_previous_runs_file_is_never_taken(tmp_path):
+    out = tmp_path / "out"
+    with RunFolder(out, ["a.txt", "b.txt"], command="test") as run:
+        run.write("a.txt", b"A")
+        run.write("b.txt", b"B")
+        run.complete()
+    _killed(out, ["a.txt"])  # b.txt is set aside with a.txt; the killed run never plans b.txt
+    (out / "b.txt").write_bytes((out / PREVIOUS / "b.txt").read_bytes())  # the user copies it back
+    with RunFolder(out, ["a.txt"], command="test") as run:
+        run.write("a.txt", b"A2")
+        run.complete()
+    assert (out / "b.txt").read_bytes() == b"B" and not (out / PREVIOUS).exists()
+
+
+def test_files_a_killed_run_wrote_but_never_recorded_are_taken_over(tmp_path):
+    out = tmp_path / "out"
+    with RunFolder(out, ["a.png", "b.png"], command="test") as run:
+        run.write("a.png", b"old")
+        run.complete()
+    _killed(out, ["a.png", "b.png"], write={"a.png": b"half", "b.png": b"written"})
+    with RunFolder(out, ["a.png", "b.png"], command="test") as run:  # not refused as foreign
+        assert not (out / "b.png").exists() and (out / PREVIOUS / "a.png").read_bytes() == b"old"
+        run.write("a.png", b"new")
+        run.complete()
+    assert (out / "a.png").read_bytes() == b"new" and not (out / PREVIOUS).exists()
+
+
+def test_a_users_file_named_like_the_previous_runs_record_is_not_deleted(tmp_path):
+    out = tmp_path / "out"
+    for _ in range(2):
+        with RunFolder(out, ["a.txt"], command="test") as run:
+            run.write("a.txt", b"A")
+            run.complete()
+    (out / PREVIOUS).mkdir()
+    (out / PREVIOUS / RECORD).write_text('{"my": "notes"}')
+    with pytest.raises(OutputError, match="was not written by prosthand"):
+        RunFolder(out, ["a.txt"], command="test").__enter__()
+    assert (out / PREVIOUS / RECORD).read_text() == '{"my": "notes"}'
+
+
+def test_a_dead_writers_temporary_in_the_previous_run_is_removed(tmp_path):
+    out = tmp_path / "out"
+    with RunFolder(out, ["a.txt"], command="test") as run:
+        run.write("a.txt", b"A")
+        run.complete()
+    _killed(out, ["a.txt"])
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()
+    (out / PREVIOUS / f".{RECORD}.{child.pid}-0123456789ab.tmp").write_bytes(b"{")
+    with RunFolder(out, ["a.txt"], command="test") as run:
+        run.write("a.txt", b"B")
+        run.complete()
+    assert not (out / PREVIOUS).exists()
+
+
+def test_the_summary_never_stays_beside_an_interrupted_record(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    real = RunFolder._finish
+
+    def interrupted(self, status, reason):
+        if status == "complete":
+            raise KeyboardInterrupt  # Ctrl-C between the summary and the record
+        real(self, status, reason)
+
+    monkeypatch.setattr(RunFolder, "_finish", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        with RunFolder(out, ["a.txt", "summary.json"], command="test", final="summary.json") as run:
+            run.write("a.txt", b"A")
+            run.complete(b"{}")
+    assert not (out / "summary.json").exists() and read_record(out)["status"] == "interrupted"
+
+
+def test_the_previous_runs_folder_is_not_an_output_folder(previous, capsys):
+    out, before = previous
+    assert _simulate(["--out", str(out)], capsys)[0] == 0
+    code, _, err = _simulate(["--out", str(out / PREVIOUS)], capsys)
+    assert code == 2 and "where prosthand keeps a previous run" in err
