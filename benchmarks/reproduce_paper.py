@@ -6,7 +6,7 @@ embedded hand with the adaptive law on both parameterisations, with the plant's
 masses and inertias scaled by 0.5, 1 and 2 (unchanged gains), and the two
 baselines: computed torque (eq. 31) on the nominal model, the URDF as given (and,
 with the little finger three times heavier, also on the true plant's model), and
-PD (the adaptive law's feedback without its model). Also REFERENCE.md's slower adaptation
+PD (the adaptive law's feedback without its model). Also the slower adaptation of docs/model.md, Gains
 (Gamma^-1 = 1e-3), which fails the claim with doubled masses.
 
 Usage::

@@ -1,6 +1,6 @@
 """The simulation's configuration: a validated dataclass, loadable from TOML.
 
-The default is the paper's scenario (REFERENCE.md). A TOML file overrides any
+The default is the paper's scenario (docs/model.md). A TOML file overrides any
 part of it; unknown keys are errors (a typo must not silently fall back to a
 default). Every key, with its default::
 

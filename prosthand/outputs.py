@@ -131,7 +131,7 @@ def write_simulation(folder: RunFolder, result: SimulationResult, info: dict[str
                folder.record(result.to_csv(folder.path("results.csv")))]
     if result.state.size:
         written.append(folder.record(result.estimates_to_csv(folder.path("estimates.csv"))))
-    for path in plot_all(result, folder.folder, estimates):
+    for path in plot_all(result, folder.folder, estimates, hand=hand):
         written.append(folder.record(path))
     if scene and result.t.size > 1:
         from .visualization import export_scene

@@ -14,7 +14,7 @@ conditioned for any t0; :attr:`Cubic.omega` gives the paper's coefficients in t.
 
 Joint references. :func:`paper_plan` plans each digit's tip (X, Y) (and phi for
 3-link fingers) with cubics in the digit's plane, and turns them into joint
-references by inverse kinematics and differential kinematics [REFERENCE.md]::
+references by inverse kinematics and differential kinematics (docs/model.md, Kinematics and planning)::
 
     qd = IK(xd),   qd' = J^-1 xd',   qd'' = J^-1 (xd'' - J' qd').
 
@@ -323,7 +323,7 @@ PAPER = PaperScenario(t0=0.0, tf=20.0, digits={
     "ring": DigitTarget(start=(0.065, 0.080), end=(0.010, 0.060), **_FINGER),
     "little": DigitTarget(start=(0.055, 0.080), end=(0.020, 0.060), **_FINGER),
 })
-"""The paper's Table 1 with the signs the extraction lost (REFERENCE.md): t0 = 0, tf = 20 s."""
+"""The paper's Table 1 with the signs the extraction lost (docs/model.md, Table 1): t0 = 0, tf = 20 s."""
 
 
 # ------------------------------------------------------------------------------------------------

@@ -3,7 +3,7 @@
 References: the regressor and Slotine-Li identities, CRBA against RNEA columns,
 forward against inverse dynamics, finite differences (Mdot, the gradient of the
 potential energy), the energy balance of a passive motion, the closed-form double
-pendulum, REFERENCE.md's numbers (Tables 1 and 2, the chosen density and radius),
+pendulum, docs/model.md's numbers (Tables 1 and 2, the chosen density and radius),
 the solid cylinder's pseudo-inertia, and yourdfpy's reading of the same URDFs.
 """
 
@@ -26,18 +26,18 @@ HANDS = ["hand", "pendulum", "allegro"]
 URDFS = {"hand": prosthand.default_urdf_path(), "pendulum": DOUBLE_PENDULUM, "allegro": ALLEGRO}
 IDENTITY_TOL = 1e-12  # relative
 
-# REFERENCE.md: Table 1 lengths (m), start angles (deg) and start tips (X, Y) in each digit's plane (m)
+# docs/model.md, Table 1: lengths (m), start angles (deg) and start tips (X, Y) in each digit's plane (m)
 LENGTHS = {"thumb": (0.04, 0.04), **{f: (0.04, 0.04, 0.03) for f in ("index", "middle", "ring", "little")}}
 START_DEG = {"thumb": (89.48, -59.48), "index": (25.14, 33.15, 16.71), "middle": (25.14, 33.15, 16.71),
              "ring": (25.14, 33.15, 16.71), "little": (17.56, 59.29, -1.85)}
 START_TIP = {"thumb": (0.035, 0.060), "index": (0.065, 0.080), "middle": (0.065, 0.080),
              "ring": (0.065, 0.080), "little": (0.055, 0.080)}
-START_TIP_TOL = 5e-5  # m: REFERENCE's angles are rounded to 0.01 deg, 3 x 8.7e-5 rad x 0.11 m < 3e-5 m
-# REFERENCE.md, Table 2 in the moving-frame reading: T = Rot_x(alpha) Rot_y(beta) Trans(d), alpha = 90 deg
+START_TIP_TOL = 5e-5  # m: docs/model.md's angles are rounded to 0.01 deg, 3 x 8.7e-5 rad x 0.11 m < 3e-5 m
+# docs/model.md, Table 2: the moving-frame reading: T = Rot_x(alpha) Rot_y(beta) Trans(d), alpha = 90 deg
 OFFSET = {"thumb": (0.0, 0.0, 0.0), "index": (0.035, 0.0, 0.0), "middle": (0.040, 0.0, -0.020),
           "ring": (0.035, 0.0, -0.040), "little": (0.025, 0.0, -0.060)}
 BETA_DEG = {"thumb": 45.0, "index": 0.0, "middle": 0.0, "ring": 0.0, "little": 0.0}
-# REFERENCE.md, chosen values: radius (m), density (kg/m^3) and their rounded results
+# docs/model.md, Values the paper never gives: radius (m), density (kg/m^3) and their rounded results
 RADIUS, DENSITY = 0.010, 1160.0
 ROUNDED = {0.04: (0.014577, 2.3080e-6), 0.03: (0.010933, 1.0933e-6)}  # L: (mass kg, transverse kg m^2)
 
@@ -186,7 +186,7 @@ def test_digit_matches_the_full_hand(hand, rng):
 
 
 def expected_tip(digit: str, plane_xy: tuple[float, float]) -> np.ndarray:
-    """Hand-frame point of `plane_xy` in `digit`'s plane, from REFERENCE's Table 2 reading."""
+    """Hand-frame point of `plane_xy` in `digit`'s plane, from docs/model.md's Table 2 reading."""
     rotation = Rotation.from_euler("XY", [90.0, BETA_DEG[digit]], degrees=True).as_matrix()  # Rot_x Rot_y
     base = Rotation.from_euler("X", 90.0, degrees=True).as_matrix() @ np.array(OFFSET[digit])
     return base + rotation @ np.array([plane_xy[0], plane_xy[1], 0.0])
@@ -229,7 +229,7 @@ def test_masses_inertias_and_lengths(hand):
         np.testing.assert_allclose(inertia.inertia, np.diag([mass * RADIUS**2 / 2, transverse, transverse]),
                                    rtol=1e-14, atol=1e-22)
         rounded_mass, rounded_transverse = ROUNDED[length]
-        assert abs(inertia.mass - rounded_mass) <= 5e-7  # REFERENCE.md prints 5 significant digits
+        assert abs(inertia.mass - rounded_mass) <= 5e-7  # docs/model.md prints 5 significant digits
         assert abs(inertia.inertia[2, 2] - rounded_transverse) <= 5e-11
 
 

@@ -1,6 +1,6 @@
 """``prosthand info``: the hand's description, as text and JSON, from a subprocess.
 
-The expected numbers come from REFERENCE.md (Table 1 lengths, the paper's limits, the
+The expected numbers come from docs/model.md (Table 1 lengths, the paper's limits, the
 chosen radius and density) and, for the double pendulum, from yourdfpy's reading of
 the file; none is read from prosthand.
 """
@@ -18,7 +18,7 @@ import pytest
 import yourdfpy
 
 from conftest import ALLEGRO, DOUBLE_PENDULUM
-from test_hand import DENSITY, LENGTHS, RADIUS  # REFERENCE.md's numbers, written once for the tests
+from test_hand import DENSITY, LENGTHS, RADIUS  # docs/model.md's numbers, written once for the tests
 
 TIMEOUT = 60  # s, a hang guard
 JOINTS = {"thumb": ("mcp", "ip"), **{f: ("mcp", "pip", "dip") for f in ("index", "middle", "ring", "little")}}
@@ -67,7 +67,7 @@ def test_json_masses_lengths_and_inertias(described):
             np.testing.assert_allclose(body["inertia"], np.diag([mass * RADIUS**2 / 2, transverse, transverse]),
                                        rtol=1e-14, atol=1e-22)
     assert math.isclose(described["total_mass"], total, rel_tol=1e-14)
-    assert math.isclose(described["total_mass"], 10 * 0.014577 + 4 * 0.010933, rel_tol=1e-4)  # REFERENCE, rounded
+    assert math.isclose(described["total_mass"], 10 * 0.014577 + 4 * 0.010933, rel_tol=1e-4)  # docs/model.md, rounded
 
 
 def test_text_shows_limits_in_degrees_and_the_masses():

@@ -102,7 +102,7 @@ def test_forward_then_inverse(model, rng):
 
 
 def test_paper_start_postures(hand):
-    """REFERENCE.md's start angles (deg) from Table 1: the thumb elbow up, the fingers elbow down."""
+    """docs/model.md's start angles (deg), Table 1: the thumb elbow up, the fingers elbow down."""
     chains = planar_chains(hand)
     expected = {"thumb": (89.48, -59.48), "index": (25.14, 33.15, 16.71), "little": (17.56, 59.29, -1.85)}
     for name, angles in expected.items():

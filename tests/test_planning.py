@@ -104,7 +104,7 @@ def test_sample_shapes_and_holds(hand, plan):
 
 
 def test_limit_report_shows_the_little_dip(hand, plan):
-    """REFERENCE.md: the little DIP starts at -1.85 deg (limit 0) and ends at 84.06 deg (limit 80)."""
+    """docs/model.md, Table 1: the little DIP starts at -1.85 deg (limit 0) and ends at 84.06 deg (limit 80)."""
     report = plan.limit_report(hand)
     assert [(v.joint, v.bound) for v in report] == [("little_dip", "lower"), ("little_dip", "upper")]
     low, high = report

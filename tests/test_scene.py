@@ -33,7 +33,7 @@ from prosthand.visualization.page import viewer_script_path
 
 from conftest import DOUBLE_PENDULUM
 
-# The paper's start angles (deg, REFERENCE.md), by digit; the little DIP's -1.85 deg is
+# The paper's start angles (deg, docs/model.md, Table 1), by digit; the little DIP's -1.85 deg is
 # outside its own limit, as the paper's data are.
 START_DEG = {"thumb": (89.48, -59.48), "index": (25.14, 33.15, 16.71), "middle": (25.14, 33.15, 16.71),
              "ring": (25.14, 33.15, 16.71), "little": (17.56, 59.29, -1.85)}

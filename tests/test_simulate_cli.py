@@ -50,7 +50,7 @@ def test_default_run_reproduces_the_paper_and_writes_every_file(paper_run, hand)
         assert (out / name).stat().st_size > 0, name
     assert not list(out.glob(".*")), "temporary files left behind"
     assert json.loads((out / "summary.json").read_text())["joints"] == info["joints"]
-    # the plan's limit report: the little finger's DIP starts below 0 and ends above 80 deg (REFERENCE.md)
+    # the plan's limit report: the little finger's DIP starts below 0 and ends above 80 deg (docs/model.md, Table 1)
     assert {(v["joint"], v["bound"]) for v in info["plan_limit_violations"]} == {("little_dip", "lower"),
                                                                                  ("little_dip", "upper")}
 

@@ -121,7 +121,7 @@ def test_paper_result_every_joint_below_one_degree_after_one_second(hand, params
 
 
 def test_reference_gains_reproduce_reference_settle_times(hand):
-    """REFERENCE.md: with Gamma^-1 = 1e-3 and the base regressor, errors stay below 1 deg after 0.45 s
+    """docs/model.md, Gains: with Gamma^-1 = 1e-3 and the base regressor, errors stay below 1 deg after 0.45 s
     (thumb), 0.56 s (index, middle, ring) and 0.68 s (little); masses doubled leave the little PIP at 1.06 deg."""
     config = SimulateConfig(params="base", gains=GainsConfig(Gamma_inv=1e-3)).with_options(duration=3.0)
     settle = {}

@@ -6,7 +6,7 @@ Everything else (Pinocchio, the closed-form model, the scene) reads the URDF it
 writes, and ``tests/test_urdf_generation.py`` proves that the committed URDF is
 exactly this script's output.
 
-Sources (see ``shared/REFERENCE.md``): link lengths and joint limits from the
+Sources (see ``docs/model.md``, Tables 1 and 2): link lengths and joint limits from the
 paper's Table 1 and text; digit placements from Table 2 read as moving-frame
 compositions (fingers ``Rot_x(90 deg) Trans(d_j)``, thumb ``Rot_z(45 deg) Rot_x(90 deg)``);
 link radius 0.010 m (paper); density 1160 kg/m^3 (hand segment, Dempster via

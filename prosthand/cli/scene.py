@@ -30,7 +30,7 @@ def add_parser(sub) -> None:
     shown = p.add_mutually_exclusive_group()
     shown.add_argument("--q", nargs="+", type=number, metavar="DEG",
                        help="a static pose: one angle per joint in degrees (metres for prismatic joints), in the "
-                            "order `prosthand info` lists the joints (default: zeros)")
+                            "order of `prosthand info --json`'s joint_names (default: zeros)")
     shown.add_argument("--from", dest="results", metavar="RESULTS.npz",
                        help="animate the results of `prosthand simulate` (keys t, q, joint_names, urdf); their URDF "
                             "is used unless --urdf is given")

@@ -32,9 +32,9 @@ __all__ = ["DEFAULT_LAMBDA", "DEFAULT_KD", "DEFAULT_GAMMA_INV", "MAX_GAIN", "Con
            "check_gain", "tracking_errors", "digit_groups", "torque_jacobians"]
 
 
-# The default gains, the one place they are written (REFERENCE.md): Lambda (1/s) and K_D (N m s/rad) as
+# The default gains, the one place they are written (docs/model.md, Gains): Lambda (1/s) and K_D (N m s/rad) as
 # the paper's reproduction; Gamma^-1 the faster adaptation that keeps every joint below 1 degree after
-# 1 s with the plant's masses from x0.5 to x2 (REFERENCE's 1e-3 leaves 1.06 degrees at x2).
+# 1 s with the plant's masses from x0.5 to x2 (the slower 1e-3 leaves 1.06 degrees at x2).
 DEFAULT_LAMBDA = 10.0
 DEFAULT_KD = 0.01
 DEFAULT_GAMMA_INV = 3e-3
@@ -95,7 +95,7 @@ def _gamma(value, n: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Gains:
-    """Gains of the adaptive law, eqs. 34-39 (REFERENCE.md defaults).
+    """Gains of the adaptive law, eqs. 34-39 (defaults: docs/model.md, Gains).
 
     Attributes:
         Lambda: (nv,) diagonal of Lambda, 1/s (filtered error r = e_dot + Lambda e).

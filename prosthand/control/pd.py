@@ -21,7 +21,7 @@ class PDController(Controller):
 
     Args:
         nv: Number of joints.
-        Kp: (nv,) or scalar, N m/rad (default 0.1 = K_D Lambda of REFERENCE.md).
+        Kp: (nv,) or scalar, N m/rad (default 0.1 = K_D Lambda, docs/model.md, Gains).
         Kd: (nv,) or scalar, N m s/rad (default 0.01 = K_D).
 
     Raises:

@@ -15,7 +15,7 @@ its joint axis. In vector form, with h_k the link's first moment about its joint
 (in the plane) and l_k the link vector: ZZ_kR = I_k,axis + M_{>k} |l_k|^2 and
 (MX_kR, MY_kR) = h_k + M_{>k} l_k, expressed along and across l_k. These are the
 "lumped" link parameters of the classical planar-arm result (Appendix B of the
-paper is cut off; REFERENCE.md rebuilds it with the centre of mass on the axis).
+paper is cut off; docs/model.md, Appendix B, rebuilds it with the centre of mass on the axis).
 
 When every centre of mass lies on its link axis the MY_kR vanish and (ZZ_kR,
 MX_kR) per link is the base set: 2 n per chain, 28 for the paper's hand. Otherwise

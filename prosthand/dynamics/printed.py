@@ -5,7 +5,7 @@ and of the three-link index finger (eqs. 45-50). The functions below transcribe
 them term by term, in the paper's symbols and products (``sin(q1) sin(q1+q2) +
 cos(q1) cos(q1+q2)`` is kept as printed, not simplified to ``cos(q2)``). The
 text's PDF extraction lost the operators; signs are restored by derivation
-(REFERENCE.md), and where a sign of an erroneous term cannot be read it is taken
+(docs/model.md, Errata), and where a sign of an erroneous term cannot be read it is taken
 as the derivation of the error gives it (dropping one term of d/dt dT/dq2_dot);
 the measured magnitude of the error does not depend on that sign.
 
@@ -15,7 +15,7 @@ printed M adds m_k l_k^2 to Izz_k, i.e. it takes Izz_k about the centre of mass,
 while eq. (40) computes 1/4 m R^2 + 1/3 m L^2, a cylinder's inertia about its
 end: erratum D2 (m_k l_k^2 counted twice when the two are combined).
 
-Errata (``ERRATA``; D1-D4 from REFERENCE.md, K1 found while transcribing eq. 17):
+Errata (``ERRATA``; explained in docs/model.md, Errata; K1 found while transcribing eq. 17):
 
 * D1 (eq. 49, index G1): ``m1 l2 cos(q1+q2)`` printed, ``m2 l2 cos(q1+q2)`` correct.
 * D2 (eq. 40 with eqs. 42, 46-48): Izz about the link's end used where Appendix A

@@ -3,7 +3,7 @@
 All quantities are SI (rad, m, s, kg, N m); vectors follow ``Hand.joint_names``,
 which is Pinocchio's joint order (depth first, children sorted by joint name:
 for the default hand index, little, middle, ring, thumb). ``Hand.digits`` maps
-each digit to its joint indices, so ``q[hand.digits["thumb"]]`` is always the
+each digit to its joint indices, so ``q[list(hand.digits["thumb"])]`` is always the
 thumb's. Queries never mutate the model. Every query is thread-safe: a Hand's
 ``pin.Data`` is used under a lock (Pinocchio's bindings hold the GIL, so threads would not
 run its algorithms in parallel anyway; for that, use processes).

@@ -160,6 +160,42 @@ class SimulationResult:
         except (OSError, KeyError, ValueError) as exc:
             raise InputError("path", f"{path} is not a prosthand simulation result ({exc})", str(path)) from None
 
+    @classmethod
+    def load_run(cls, path: str | Path) -> "SimulationResult":
+        """Read a run: an output folder of ``prosthand simulate`` (its ``results.npz``) or a file :meth:`save` wrote.
+
+        Raises:
+            InputError: A folder without ``results.npz``, or a file that is not a prosthand result.
+        """
+        folder = Path(path)
+        if folder.is_dir():
+            if not (folder / "results.npz").is_file():
+                raise InputError("path", f"{folder} holds no results.npz (expected an output folder of prosthand "
+                                 f"simulate, or a results .npz file)", str(path))
+            return cls.load(folder / "results.npz")
+        return cls.load(path)
+
+    # plots ----------------------------------------------------------------------------------------
+    def plot(self, kind: str = "errors", digit: str | None = None, ax=None, **options: Any):
+        """Plot this run (python-control style): ``result.plot("angles", digit="little", hand=hand)``.
+
+        Args:
+            kind: "errors", "angles", "torques" or "estimates" (:mod:`prosthand.plots`' plot_<kind>).
+            digit: One digit, or ``None`` for every digit (one row of panels each).
+            ax: A matplotlib Axes, or a sequence of them (see the plot function), instead of a new figure.
+            options: Passed on: path (saved, format from the suffix), figsize, column, hand or limits,
+                time_scale, decimate, title, dpi; estimates for "estimates".
+
+        Returns:
+            The matplotlib Figure.
+
+        Raises:
+            InputError: An unknown kind or digit, or a bad option (see the plot function).
+        """
+        from ..plots import plot_result
+
+        return plot_result(self, kind, digit=digit, ax=ax, **options)
+
     def to_csv(self, path: str | Path) -> Path:
         """Write t (s) and, per joint, q, qd (rad), v (rad/s) and tau (N m) as CSV (atomically)."""
         cols = ["t_s"] + [f"{kind}_{n}" for kind in ("q_rad", "qd_rad", "v_rad_s", "tau_Nm") for n in self.joint_names]

@@ -129,7 +129,7 @@ class Sphere:
 
 SceneObject = Union[Box, Sphere]
 
-# The target rod of the paper's Figure 7 (REFERENCE.md: paper size, chosen pose): its long
+# The target rod of the paper's Figure 7 (docs/model.md, The target rod: paper size, chosen pose): its long
 # axis is Y_G, and the paper's final fingertips pinch it, the fingers' at X = 0.045 m on one
 # side, the thumb's at X = 0.035 m on the other, all at Z = 0.060 m.
 PAPER_ROD = Box("rod", size=(0.010, 0.100, 0.010), centre=(0.040, 0.030, 0.060))

@@ -1,0 +1,135 @@
+"""The cost of a run's files against its simulation: plots (serial and with a forked helper), data, scene.
+
+What ``prosthand simulate`` writes after its simulation (``prosthand.outputs.write_simulation``),
+timed piece by piece on one result: ``plot_all`` (the 12 PNGs of the paper's scenario, with the
+hand's limits) with ``workers=1`` and ``workers=2``, ``results.npz``, ``results.csv``,
+``estimates.csv`` and ``scene.html``; and each kind of figure alone (build, then render to PNG
+bytes; CPU time of this process). Every number is the median of ``--repeats`` runs (wall time,
+``time.perf_counter``). The target, reported and not asserted: all files within the
+simulation's own wall time plus one second.
+
+Usage::
+
+    python benchmarks/bench_plots.py [--json] [--quick] [--result results.npz] [--repeats N]
+
+``--result`` times the files of a saved run (e.g. ``prosthand simulate --out DIR`` then
+``DIR/results.npz``; its recorded simulation wall time is used); by default the paper's scenario
+is simulated first (``--quick``: 1 s of it, one repeat). ``--json`` prints
+``{"machine", "simulation_wall_s", "files": [{"name", "wall_s", "bytes"}], "files_total_s",
+"target_s", "figures": [{"name", "build_cpu_s", "render_cpu_s"}]}`` on stdout, the tables on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import tempfile
+import time
+from pathlib import Path
+
+from _common import emit, machine, machine_text, median_of, table, verdict
+from prosthand import load_hand
+from prosthand.config import SimulateConfig
+from prosthand.experiment import identifiable_estimates, run
+from prosthand.outputs import scene_fps
+from prosthand.plots import plot_all, plot_angles, plot_errors, plot_estimates, plot_torques
+from prosthand.simulation import SimulationResult
+from prosthand.visualization import export_scene
+
+
+def _timed(call, repeats: int) -> float:
+    def once() -> float:
+        started = time.perf_counter()
+        call()
+        return time.perf_counter() - started
+
+    return median_of(repeats, once)[0]
+
+
+def _size(paths) -> int:
+    return sum(Path(p).stat().st_size for p in (paths if isinstance(paths, list) else [paths]))
+
+
+def time_files(result: SimulationResult, hand, folder: Path, repeats: int) -> list[dict]:
+    """Wall time (median) and size of each output of `result` written into `folder`."""
+    estimates = identifiable_estimates(result, hand)
+    fps = scene_fps(float(result.t[-1] - result.t[0]))
+    writers = {
+        "plot_all, workers=2 (12 PNGs)": lambda: plot_all(result, folder, estimates, hand=hand, workers=2),
+        "plot_all, workers=1": lambda: plot_all(result, folder, estimates, hand=hand, workers=1),
+        "results.npz": lambda: result.save(folder / "results.npz"),
+        "results.csv": lambda: result.to_csv(folder / "results.csv"),
+        "estimates.csv": lambda: result.estimates_to_csv(folder / "estimates.csv"),
+        "scene.html": lambda: export_scene(hand, folder / "scene.html", trajectory=(result.t, result.q), fps=fps),
+    }
+    rows = []
+    for name, write in writers.items():
+        rows.append({"name": name, "wall_s": _timed(write, repeats), "bytes": _size(write())})
+    return rows
+
+
+def time_figures(result: SimulationResult, hand, repeats: int) -> list[dict]:
+    """CPU time to build each kind of figure and to render it to PNG bytes (medians)."""
+    estimates = identifiable_estimates(result, hand)
+    digit = list(result.digits)[-1]
+    builders = {f"errors ({digit})": lambda: plot_errors(result, digit),
+                f"angles ({digit})": lambda: plot_angles(result, digit, hand=hand),
+                "torques (every digit)": lambda: plot_torques(result, hand=hand)}
+    if estimates is not None:
+        builders["estimates (every digit)"] = lambda: plot_estimates(result, estimates)
+    rows = []
+    for name, build in builders.items():
+        builds, renders = [], []
+        for _ in range(repeats):
+            started = time.process_time()
+            figure = build()
+            built = time.process_time()
+            figure.savefig(io.BytesIO(), format="png", dpi=150)
+            builds.append(built - started)
+            renders.append(time.process_time() - built)
+        rows.append({"name": name, "build_cpu_s": sorted(builds)[len(builds) // 2],
+                     "render_cpu_s": sorted(renders)[len(renders) // 2]})
+    return rows
+
+
+def render(info: dict, document: dict) -> str:
+    files = [[r["name"], f"{r['wall_s']:.3f}", f"{r['bytes'] / 1e3:.0f}"] for r in document["files"]]
+    figures = [[r["name"], f"{1e3 * r['build_cpu_s']:.0f}", f"{1e3 * r['render_cpu_s']:.0f}"]
+               for r in document["figures"]]
+    total, target = document["files_total_s"], document["target_s"]
+    return "\n\n".join([
+        machine_text(info),
+        f"simulation wall time: {document['simulation_wall_s']:.3f} s",
+        table(["file", "wall s", "kB"], files),
+        f"all files (plot_all with workers=2, and the data and scene): {total:.3f} s; target <= simulation + 1 s = "
+        f"{target:.3f} s: {verdict(total <= target)}",
+        table(["figure", "build, ms CPU", "render to PNG, ms CPU"], figures)])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="print JSON on stdout (the tables on stderr)")
+    parser.add_argument("--quick", action="store_true", help="a smoke run: 1 s simulated, one repeat")
+    parser.add_argument("--result", default=None, metavar="NPZ", help="time the files of this saved run")
+    parser.add_argument("--repeats", type=int, default=3, help="timed repeats per item (median; default 3)")
+    args = parser.parse_args()
+    repeats = 1 if args.quick else max(1, args.repeats)
+    hand = load_hand()
+    if args.result is not None:
+        result = SimulationResult.load(args.result)
+    else:
+        config = SimulateConfig().with_options(duration=1.0 if args.quick else None)
+        result = run(hand, config).result
+    with tempfile.TemporaryDirectory() as folder:
+        files = time_files(result, hand, Path(folder), repeats)
+    others = sum(r["wall_s"] for r in files if not r["name"].startswith("plot_all"))
+    plots = next(r["wall_s"] for r in files if r["name"].startswith("plot_all, workers=2"))
+    simulation = float(result.metadata["wall_time_s"])
+    document = {"machine": machine(), "simulation_wall_s": simulation, "files": files,
+                "files_total_s": others + plots, "target_s": simulation + 1.0,
+                "figures": time_figures(result, hand, repeats)}
+    emit(document, render(document["machine"], document), args.json)
+
+
+if __name__ == "__main__":
+    main()
