@@ -67,6 +67,8 @@ it did), and ``"nominal"`` is accepted.
 
 from __future__ import annotations
 
+import json
+import re
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
@@ -85,7 +87,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["GainsConfig", "SimulateConfig", "load_config", "CONTROLLERS", "MODELS", "PARAMS", "MAX_CONFIG_BYTES"]
+__all__ = ["GainsConfig", "SimulateConfig", "load_config", "to_toml", "CONTROLLERS", "MODELS", "PARAMS", "MAX_CONFIG_BYTES"]
 
 CONTROLLERS = ("adaptive", "computed-torque", "pd")
 MODELS = ("nominal", "true")
@@ -307,3 +309,124 @@ def load_config(path: str | Path | None) -> SimulateConfig:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(str(path), f"invalid TOML ({exc})", str(path)) from None
     return from_dict(data, source=str(path))
+
+
+# The TOML dump (``prosthand config --dump``) ------------------------------------------------------------
+_KEY_COMMENTS: dict[str, str] = {
+    "controller": "adaptive | computed-torque | pd",
+    "model": "computed torque's model: nominal (the URDF as given, the honest baseline) | true (the plant's)",
+    "params": "the adaptive law's parameters: standard (Pinocchio, 10 per body) | base (closed form)",
+    "gains.Lambda": "1/s, sliding-surface gain: a number or one per joint (info --json joint_names order)",
+    "gains.KD": "N m s/rad, feedback on r: a number or one per joint",
+    "gains.Gamma_inv": "adaptation rate: a number, one per parameter, or a matrix",
+    "gains.Kp": "computed torque 1/s^2 (unset: Lambda^2); PD N m/rad (unset: KD Lambda); number or per joint",
+    "gains.Kv": "computed torque 1/s (unset: 2 Lambda); PD N m s/rad (unset: KD); number or per joint",
+    "plan.t0": "s, start of the plan",
+    "plan.tf": "s, end of the plan",
+    "plan.start": "tip (X, Y) at t0 in the digit's plane, m",
+    "plan.end": "tip (X, Y) at tf, m",
+    "plan.phi_start": "tip orientation at t0 (3-link digits), rad (or phi_start_deg, deg)",
+    "plan.phi_end": "tip orientation at tf, rad (or phi_end_deg, deg)",
+    "plan.elbow": "up (beta <= 0) | down (beta >= 0)",
+    "plant.mass_scale": "true masses / URDF's: a number, or a table {little = 3.0, little_distal = 0.5}",
+    "plant.inertia_scale": "\"mass\" (same as mass_scale), a number, or a table",
+    "plant.torque_limit": "saturate the torque at the URDF's effort limits",
+    "plant.noise_q": "rad, standard deviation of the angle measurement noise",
+    "plant.noise_v": "rad/s, standard deviation of the speed measurement noise",
+    "plant.disturbance.bias": "N m, tau_dis = bias + amplitude sin(2 pi frequency t + phase); number or per joint",
+    "plant.disturbance.amplitude": "N m, number or per joint",
+    "plant.disturbance.frequency": "Hz",
+    "plant.disturbance.phase": "rad",
+    "simulation.duration": "s, simulated time from the plan's t0",
+    "simulation.dt": "s, largest plant substep of sampled control",
+    "simulation.control": "continuous | sampled",
+    "simulation.rate": "Hz, control rate of sampled control",
+    "simulation.seed": "seed of the measurement-noise generator",
+    "simulation.noise_rate": "Hz, the grid the measurement noise is drawn on (held in between)",
+    "simulation.q0": "rad, initial angles, one per joint (unset: zeros; the joint cubic's start on other hands)",
+    "simulation.v0": "rad/s, initial speeds, one per joint (unset: zeros)",
+    "simulation.max_speed": "rad/s: faster is a blow-up",
+    "simulation.tolerance": "local error tolerance of the adaptive step, rad on q",
+    "simulation.velocity_scale": "s: the velocity tolerance is tolerance / velocity_scale",
+    "simulation.velocity_rtol": "... plus velocity_rtol times the joint speed",
+    "simulation.initial_step": "s, first step",
+    "simulation.max_step": "s, largest step",
+    "simulation.max_growth": "largest step growth factor",
+    "simulation.fixed_step": "s: fixed steps without error control (unset: adaptive steps)",
+    "simulation.jacobian_every": "steps between refreshes of the law's Jacobian in q_dot",
+    "simulation.position_jacobian_every": "steps between refreshes of the law's Jacobian in q",
+    "simulation.reference_spacing": "s, knot spacing of the tabulated reference",
+    "simulation.output_rate": "Hz, the uniform time grid of the results",
+}
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def to_toml(config: SimulateConfig | None = None) -> str:
+    """`config` (default: ``SimulateConfig()``) as a TOML file with every key and a comment per key.
+
+    What ``prosthand config --dump`` prints. ``load_config`` reads it back into an equal
+    configuration. A key whose value is unset (``None``: ``gains.Kp``, ``simulation.q0``, ...) has
+    no TOML form: it is written commented out. An empty ``[plan]`` (the paper's Table 1) is written
+    as the paper's values, commented out, so that every key shows.
+
+    Returns:
+        The TOML text (ends with a newline).
+
+    Raises:
+        InputError: `config` is not a SimulateConfig.
+    """
+    config = SimulateConfig() if config is None else config
+    expect_type("config", config, SimulateConfig, "a SimulateConfig")
+    data = config.to_dict()
+    lines = ["# prosthand simulate configuration: every key, its value and what it means (prosthand config --dump).",
+             "# Use it with prosthand simulate --config FILE; a key left out keeps its default."]
+    lines += _toml_keys("", {k: data[k] for k in ("controller", "model", "params")})
+    lines += ["", "[gains]", *_toml_keys("gains", data["gains"])]
+    lines += ["", *_toml_plan(data["plan"])]
+    plant = dict(data["plant"])
+    disturbance = plant.pop("disturbance")
+    lines += ["", "[plant]", *_toml_keys("plant", plant)]
+    lines += ["", "[plant.disturbance]", *_toml_keys("plant.disturbance", disturbance)]
+    lines += ["", "[simulation]", *_toml_keys("simulation", data["simulation"])]
+    return "\n".join(lines) + "\n"
+
+
+def _toml_plan(plan: Mapping[str, Any]) -> list[str]:
+    """The ``[plan]`` table: its keys, or (empty) the paper's, commented out."""
+    prefix = "" if plan else "# "
+    shown = plan if plan else PaperScenario.from_dict({}).to_dict()
+    lines = ["[plan]  # " + ("the plan tracked" if plan else "empty: the paper's Table 1, shown commented out")]
+    lines += [prefix + line for line in _toml_keys("plan", {k: v for k, v in shown.items() if k in ("t0", "tf")})]
+    for digit, table in ((k, v) for k, v in shown.items() if k not in ("t0", "tf")):
+        lines += [f"{prefix}[plan.{_toml_key(digit)}]"]
+        lines += [prefix + line for line in _toml_keys("plan", table)]
+    return lines
+
+
+def _toml_keys(table: str, values: Mapping[str, Any]) -> list[str]:
+    """``key = value  # comment`` lines (an unset value commented out)."""
+    lines = []
+    for key, value in values.items():
+        comment = _KEY_COMMENTS.get(f"{table}.{key}" if table else key, "")
+        text = "# " + _toml_key(key) + " = (unset)" if value is None else f"{_toml_key(key)} = {_toml_value(value)}"
+        lines.append(f"{text:<40} # {comment}" if comment else text)
+    return lines
+
+
+def _toml_key(key: str) -> str:
+    return key if _BARE_KEY.fullmatch(key) else json.dumps(key)
+
+
+def _toml_value(value: Any) -> str:
+    """A TOML value: JSON's strings, numbers and arrays are TOML's; tables are written inline."""
+    if hasattr(value, "tolist"):  # a numpy array or scalar given through the API
+        value = value.tolist()
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, Mapping):
+        return "{" + ", ".join(f"{_toml_key(str(k))} = {_toml_value(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, (str, int, float)):
+        return json.dumps(value)  # floats as repr (1e-05, 10000.0): valid TOML
+    raise ConfigError("config", f"cannot write {type(value).__name__} {value!r} as TOML", value)

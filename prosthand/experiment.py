@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import functools
 import importlib.metadata
+import os
 import platform
+import subprocess
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -35,7 +37,8 @@ from .model import Hand, default_urdf_path
 from .planning import PAPER, JointCubicPlan, JointPlan, PaperScenario, paper_plan
 from .simulation import SimulationOptions, SimulationResult, check_simulation, perturbed_hand, simulate
 
-__all__ = ["Outcome", "Experiment", "assemble", "build_plan", "build_controller", "run", "package_versions", "identifiable_estimates"]
+__all__ = ["Outcome", "Experiment", "assemble", "build_plan", "build_controller", "run", "package_versions", "source_commit",
+           "identifiable_estimates"]
 
 
 @dataclass(frozen=True)
@@ -139,6 +142,33 @@ def _package_versions() -> tuple[tuple[str, str], ...]:
     return tuple(out)
 
 
+@functools.lru_cache(maxsize=1)
+def source_commit() -> str | None:
+    """The git commit (40 hex digits) of the prosthand checkout this process imports, or ``None``.
+
+    ``None`` when prosthand is not imported from a git checkout of its own (an installed wheel,
+    even one inside someone else's repository), when git is missing or slow (2 s), or when git
+    refuses the folder: a run never fails over it. Read once per process; uncommitted changes
+    are not detected (the commit says which version the code started from).
+    """
+    package = Path(__file__).resolve().parent
+    env = {k: v for k, v in os.environ.items() if not k.startswith("GIT_")}  # no GIT_DIR pointing elsewhere
+    try:
+        proc = subprocess.run(["git", "-C", str(package), "rev-parse", "--show-toplevel", "HEAD"], env=env,
+                              stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                              timeout=2.0, check=False, text=True)
+    except (OSError, subprocess.SubprocessError, ValueError):
+        return None
+    lines = proc.stdout.split("\n")
+    if proc.returncode != 0 or len(lines) < 2 or len(lines[1]) != 40:
+        return None
+    try:  # the checkout must be prosthand's own: its top holds this package
+        own = (Path(lines[0]) / package.name).resolve() == package
+    except OSError:
+        return None
+    return lines[1] if own else None
+
+
 @dataclass(frozen=True)
 class Experiment:
     """A configured run, assembled and checked, not yet simulated (:func:`assemble`; :meth:`run` simulates).
@@ -198,6 +228,7 @@ def assemble(hand: Hand, config: SimulateConfig = SimulateConfig()) -> Experimen
     check_simulation(plant, controller, plan, options, config.plant)
     metadata = {"scenario": scenario, "params": config.params if config.controller == "adaptive" else None,
                 "urdf": _urdf_record(hand), "config": config.to_dict(), "versions": package_versions(),
+                "commit": source_commit(),
                 "true_state": _true_state(plant, config)}
     return Experiment(hand, plant, plan, scenario, controller, options, config, metadata)
 

@@ -37,17 +37,23 @@ def summary(result: SimulationResult, scenario: str, controller: str, params: st
             model: str | None = None) -> dict[str, Any]:
     """The JSON summary of a run (the shape other tools read: keys scenario, controller, model, params,
     duration_s, wall_time_s, steps, joints [per joint: name, digit, max_abs_err_after_1s_deg,
-    settle_time_s, rms_err_deg, peak_torque_Nm], all_below_1deg_after_1s, integrator, rejected_steps).
+    settle_time_s, rms_err_deg, peak_torque_Nm], all_below_1deg_after_1s, integrator, rejected_steps),
+    then what identifies the run, from its metadata (``None`` when missing): config
+    (``SimulateConfig.to_dict()``: ``prosthand.config.from_dict(info["config"])`` rebuilds it), versions
+    (Python's and the packages'), seed, commit (of prosthand's git checkout, ``None`` outside one) and
+    urdf ("" for the embedded hand, else its absolute path).
     ``model`` is computed torque's "nominal" or "true", ``None`` for laws that read no parameter value."""
     metrics = result.metrics()
+    meta = result.metadata
     return {"scenario": scenario, "controller": controller, "model": model, "params": params,
-            "duration_s": float(result.t[-1] - result.t[0]), "wall_time_s": result.metadata["wall_time_s"],
-            "steps": result.metadata["steps"],
+            "duration_s": float(result.t[-1] - result.t[0]), "wall_time_s": meta["wall_time_s"],
+            "steps": meta["steps"],
             "joints": [{"name": m.name, "digit": m.digit, "max_abs_err_after_1s_deg": m.max_abs_err_after_1s_deg,
                         "settle_time_s": m.settle_time_s, "rms_err_deg": m.rms_err_deg,
                         "peak_torque_Nm": m.peak_torque_Nm} for m in metrics],
             "all_below_1deg_after_1s": result.all_below(bound_deg=ERROR_BOUND_DEG),
-            "integrator": result.metadata.get("integrator"), "rejected_steps": result.metadata.get("rejected_steps")}
+            "integrator": meta.get("integrator"), "rejected_steps": meta.get("rejected_steps"),
+            **{key: meta.get(key) for key in ("config", "versions", "seed", "commit", "urdf")}}
 
 
 def limit_report(plan, hand: Hand) -> list[dict[str, Any]]:

@@ -326,8 +326,9 @@ def test_csv_header_quotes_names_with_commas_quotes_and_newlines(tmp_path):
     result = SimulationResult(t=np.arange(n) * 0.1, state=np.zeros((n, 0)), joint_names=names,
                               digits={"d": (0, 1, 2, 3)}, state_names=[], **arrays)
     with open(result.to_csv(tmp_path / "r.csv"), newline="") as stream:
-        rows = list(csv.reader(stream))
-    assert rows[0] == ["t_s"] + [f"{k}_{n}" for k in ("q_rad", "qd_rad", "v_rad_s", "tau_Nm") for n in names]
+        rows = [row for row in csv.reader(stream) if not row[0].startswith("# ")]  # the run's description
+    kinds = ("q_rad", "q_desired_rad", "q_dot_rad_s", "q_dot_desired_rad_s", "error_rad", "tau_Nm")
+    assert rows[0] == ["t_s"] + [f"{k}_{n}" for k in kinds for n in names]
     table = np.array(rows[1:], dtype=float)
     np.testing.assert_allclose(table[:, 1:5], arrays["q"], rtol=1e-9)
     np.testing.assert_allclose(table[:, -4:], arrays["tau"], rtol=1e-9)

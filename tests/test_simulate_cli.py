@@ -64,7 +64,7 @@ def test_saved_results_reproduce_the_printed_metrics(paper_run):
     meta = res.metadata
     assert meta["seed"] == 0 and meta["urdf"] == "" and "pin" in meta["versions"]
     assert meta["config"]["gains"]["Gamma_inv"] == 3e-3
-    csv = np.loadtxt(out / "results.csv", delimiter=",", skiprows=1)
+    csv = np.loadtxt(out / "results.csv", delimiter=",", skiprows=3)  # 2 comment lines, the column row
     np.testing.assert_allclose(csv[:, 0], res.t, rtol=1e-9)
 
 

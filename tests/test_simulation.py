@@ -303,7 +303,7 @@ def test_result_round_trips_through_npz_and_csv(hand, plan, tmp_path):
     np.testing.assert_array_equal(back.q, res.q)
     np.testing.assert_array_equal(back.state, res.state)
     assert back.joint_names == res.joint_names and back.metadata["note"] == "round trip"
-    table = np.loadtxt(res.to_csv(tmp_path / "r.csv"), delimiter=",", skiprows=1)
+    table = np.loadtxt(res.to_csv(tmp_path / "r.csv"), delimiter=",", skiprows=3)  # 2 comment lines, the column row
     np.testing.assert_allclose(table[:, 1:1 + hand.nv], res.q, rtol=1e-9, atol=1e-12)
 
 

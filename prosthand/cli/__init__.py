@@ -31,7 +31,7 @@ from collections.abc import Sequence
 
 from ..errors import ProsthandError
 
-_SUBCOMMANDS = ("info", "crosscheck", "simulate", "scene", "compare")
+_SUBCOMMANDS = ("info", "crosscheck", "simulate", "scene", "compare", "config")
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 _INTEGER = re.compile(r"[+-]?\d+")
 

@@ -197,20 +197,93 @@ class SimulationResult:
         return plot_result(self, kind, digit=digit, ax=ax, **options)
 
     def to_csv(self, path: str | Path) -> Path:
-        """Write t (s) and, per joint, q, qd (rad), v (rad/s) and tau (N m) as CSV (atomically)."""
-        cols = ["t_s"] + [f"{kind}_{n}" for kind in ("q_rad", "qd_rad", "v_rad_s", "tau_Nm") for n in self.joint_names]
-        return _write_csv(path, cols, np.column_stack([self.t, self.q, self.qd, self.v, self.tau]))
+        """Write the time histories as CSV (atomically), the run described in its first lines.
+
+        Two comment lines (starting with ``# ``) come first: what the file holds and how to read it,
+        then ``# run: {...}``, one line of JSON with the run's ``config`` (``SimulateConfig.to_dict()``,
+        which ``prosthand.config.from_dict`` reads back), ``versions``, ``seed``, ``commit`` (``null``
+        outside a git checkout of prosthand) and ``urdf`` ("" for the embedded hand), each ``null``
+        when the metadata lacks it. Then the column row (quoted by the csv module's rules, so that a
+        joint name holding a comma stays one column) and one row per time, ``%.10g``. The columns:
+        ``t_s``, then per joint, in ``joint_names`` order, grouped by quantity: ``q_rad_<joint>``,
+        ``q_desired_rad_<joint>``, ``q_dot_rad_s_<joint>``, ``q_dot_desired_rad_s_<joint>``,
+        ``error_rad_<joint>`` (desired minus actual) and ``tau_Nm_<joint>`` (rad, rad/s and N m; m and
+        m/s for a prismatic joint). ``numpy.loadtxt(path, delimiter=",", skiprows=3)`` or
+        ``pandas.read_csv(path, skiprows=2)`` reads it (the first line gives the counts).
+
+        Returns:
+            The path written.
+
+        Raises:
+            OSError: The file cannot be written (nothing is left behind).
+        """
+        columns, table = self._history_table()
+        return _write_csv(path, columns, table, "time histories of one run", self.metadata)
 
     def estimates_to_csv(self, path: str | Path) -> Path:
-        """Write t (s) and the controller's internal state (parameter estimates, SI) as CSV (atomically)."""
-        return _write_csv(path, ["t_s"] + self.state_names, np.column_stack([self.t, self.state]))
+        """Write t (s) and the controller's internal state (parameter estimates, SI) as CSV (atomically).
+
+        The same header as :meth:`to_csv` (two comment lines, the run's JSON on the second), then the
+        columns ``t_s`` and ``state_names``.
+
+        Returns:
+            The path written.
+        """
+        return _write_csv(path, ["t_s"] + self.state_names, np.column_stack([self.t, self.state]),
+                          "the controller's state (parameter estimates, SI) over time", self.metadata)
+
+    def to_dataframe(self):
+        """The time histories as a ``pandas.DataFrame``: the columns of :meth:`to_csv`, one row per time.
+
+        ``DataFrame.attrs["run"]`` holds the run's description (config, versions, seed, commit, urdf).
+        pandas is optional: prosthand does not depend on it.
+
+        Returns:
+            A DataFrame of N rows and 1 + 6 nv columns.
+
+        Raises:
+            InputError: pandas is not installed.
+        """
+        try:
+            import pandas
+        except ImportError:
+            raise InputError("pandas", "SimulationResult.to_dataframe needs pandas, which is not installed "
+                             "(pip install pandas; to_csv and the arrays t, q, ... need nothing more)") from None
+        columns, table = self._history_table()
+        frame = pandas.DataFrame(table, columns=columns)
+        frame.attrs["run"] = _run_description(self.metadata)
+        return frame
+
+    def _history_table(self) -> tuple[list[str], np.ndarray]:
+        """The columns of :meth:`to_csv` and their (N, 1 + 6 nv) values."""
+        quantities = (("q_rad", self.q), ("q_desired_rad", self.qd), ("q_dot_rad_s", self.v),
+                      ("q_dot_desired_rad_s", self.qd_dot), ("error_rad", self.error), ("tau_Nm", self.tau))
+        columns = ["t_s"] + [f"{kind}_{name}" for kind, _ in quantities for name in self.joint_names]
+        return columns, np.column_stack([self.t, *(values for _, values in quantities)])
 
 
-def _write_csv(path: str | Path, columns: list[str], table: np.ndarray) -> Path:
-    """A header row (names quoted by the csv module's rules, so that a joint name holding a comma, a quote or
-    a line break stays one column) and the numbers, ``%.10g``."""
+_RUN_KEYS = ("config", "versions", "seed", "commit", "urdf")  # what identifies a run, in summary.json too
+
+
+def _run_description(metadata: dict[str, Any]) -> dict[str, Any]:
+    """The keys of `metadata` that identify a run (``None`` for a missing one)."""
+    return {key: metadata.get(key) for key in _RUN_KEYS}
+
+
+def _write_csv(path: str | Path, columns: list[str], table: np.ndarray, what: str,
+               metadata: dict[str, Any]) -> Path:
+    """Two comment lines (what the file holds, the run as one line of JSON), a header row (names quoted by
+    the csv module's rules, so that a joint name holding a comma, a quote or a line break stays one column)
+    and the numbers, ``%.10g``."""
+    header = io.StringIO()
+    csv.writer(header, lineterminator="\n").writerow(columns)
+    column_lines = header.getvalue().count("\n")  # more than 1 only for a name holding a line break
+    run = json.dumps(_run_description(metadata), default=_jsonable)  # one line: \n is escaped
     buf = io.StringIO()
-    csv.writer(buf, lineterminator="\n").writerow(columns)
+    buf.write(f"# prosthand: {what}; comment lines, then a row of column names: read with numpy.loadtxt(path, "
+              f'delimiter=",", skiprows={2 + column_lines}) or pandas.read_csv(path, skiprows=2)\n')
+    buf.write(f"# run: {run}\n")
+    buf.write(header.getvalue())
     np.savetxt(buf, table, fmt="%.10g", delimiter=",")
     return write_atomic(path, buf.getvalue().encode())
 
