@@ -486,3 +486,19 @@ def test_plan_with_non_finite_references(hand):
         simulate(hand, PDController(hand.nv), wrong, SimulationOptions(duration=1.0))
     with pytest.raises(ConfigError, match="plan.t0"):
         PaperScenario.from_dict({"t0": 2e5, "tf": 2e5 + 1})
+
+
+def test_result_load_checks_the_archive_as_scene_does(tmp_path, hand):
+    """SimulationResult.load (and so `prosthand compare`) refuses what `scene --from` refuses, before loading."""
+    from prosthand.simulation import SimulationResult
+
+    header = _npy_header((10**12 // 8,))
+    path = tmp_path / "claims.npz"
+    payload = header + bytes(40)
+    path.write_bytes(_raw_zip([("t.npy", zlib.compress(payload)[2:-4], len(payload), zlib.crc32(payload))]))
+    with pytest.raises(InputError, match="claims.npz.*expected a prosthand simulation result"):
+        SimulationResult.load(path)
+    fifo = tmp_path / "fifo.npz"
+    os.mkfifo(fifo)
+    with pytest.raises(InputError, match="FIFO"):
+        SimulationResult.load(fifo)

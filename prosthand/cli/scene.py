@@ -17,6 +17,7 @@ import numpy as np
 
 from .._files import output_file
 from .._reading import read_npz
+from ..simulation.result import MAX_RESULTS_BYTES, MAX_RESULTS_INFLATED
 from ..errors import InputError
 from ..model import Hand, load_hand
 
@@ -41,12 +42,6 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-MAX_RESULTS_BYTES = 2**30
-"""Largest results file ``--from`` reads, bytes (a 20 s run writes 1-3 MB; ``prosthand simulate`` caps a
-run's result arrays at :data:`prosthand.simulation.simulator.MAX_ARRAY_BYTES`, 1 GiB, so anything it
-writes fits)."""
-MAX_RESULTS_INFLATED = 2 * MAX_RESULTS_BYTES
-"""Budget on the arrays' uncompressed sizes in a results file, bytes (each and in total)."""
 
 
 def read_results(path: str) -> tuple[np.ndarray, np.ndarray, list[str], str]:

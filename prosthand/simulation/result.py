@@ -19,8 +19,18 @@ import numpy as np
 
 from ..errors import InputError
 from .._files import write_atomic
+from .._reading import read_npz
 
-__all__ = ["SimulationResult", "JointMetrics", "ERROR_BOUND_DEG"]
+__all__ = ["SimulationResult", "JointMetrics", "ERROR_BOUND_DEG", "MAX_RESULTS_BYTES", "MAX_RESULTS_INFLATED"]
+
+MAX_RESULTS_BYTES = 2**30
+"""Largest results file read back (:meth:`SimulationResult.load`, ``scene --from``), bytes (a 20 s run
+writes a few MB; ``prosthand simulate`` caps a run's result arrays at
+:data:`prosthand.simulation.simulator.MAX_ARRAY_BYTES`, 1 GiB, so anything it writes fits)."""
+MAX_RESULTS_INFLATED = 2 * MAX_RESULTS_BYTES
+"""Budget on the arrays' uncompressed sizes in a results file, bytes (each and in total)."""
+_KEYS = ("t", "q", "v", "qd", "qd_dot", "tau", "state", "true_state", "tau_peak", "joint_names", "state_names",
+         "digits", "metadata")
 
 ERROR_BOUND_DEG = 1.0  # the paper's claim: every joint's error below 1 degree after convergence
 
@@ -146,19 +156,26 @@ class SimulationResult:
     def load(cls, path: str | Path) -> "SimulationResult":
         """Read a file written by :meth:`save`.
 
+        The file is checked before anything is loaded, as ``scene --from`` checks it
+        (:func:`prosthand._reading.read_npz`: a regular file of at most :data:`MAX_RESULTS_BYTES`,
+        ``NAME.npy`` members only, sizes and headers consistent, no pickles).
+
         Raises:
-            InputError: The file is missing or not a prosthand result.
+            InputError: The file is missing, too large, or not a prosthand result.
         """
+        def bad(message: str) -> InputError:
+            return InputError("path", f"{path} {message}; expected a prosthand simulation result", str(path))
+
+        z = read_npz(path, _KEYS, max_bytes=MAX_RESULTS_BYTES, max_inflated=MAX_RESULTS_INFLATED, fail=bad,
+                     what="results files")
         try:
-            with np.load(path, allow_pickle=False) as z:
-                return cls(t=z["t"], q=z["q"], v=z["v"], qd=z["qd"], qd_dot=z["qd_dot"], tau=z["tau"],
-                           state=z["state"], joint_names=[str(n) for n in z["joint_names"]],
-                           digits={d: tuple(i) for d, i in json.loads(str(z["digits"])).items()},
-                           state_names=[str(n) for n in z["state_names"]], true_state=z["true_state"],
-                           metadata=json.loads(str(z["metadata"])),
-                           tau_peak=z["tau_peak"] if "tau_peak" in z else np.zeros(0))
-        except (OSError, KeyError, ValueError) as exc:
-            raise InputError("path", f"{path} is not a prosthand simulation result ({exc})", str(path)) from None
+            return cls(t=z["t"], q=z["q"], v=z["v"], qd=z["qd"], qd_dot=z["qd_dot"], tau=z["tau"],
+                       state=z["state"], joint_names=[str(n) for n in z["joint_names"]],
+                       digits={d: tuple(i) for d, i in json.loads(str(z["digits"])).items()},
+                       state_names=[str(n) for n in z["state_names"]], true_state=z["true_state"],
+                       metadata=json.loads(str(z["metadata"])), tau_peak=z.get("tau_peak", np.zeros(0)))
+        except (KeyError, ValueError, TypeError, AttributeError) as exc:
+            raise bad(f"lacks or mangles a key ({type(exc).__name__}: {exc})") from None
 
     @classmethod
     def load_run(cls, path: str | Path) -> "SimulationResult":
