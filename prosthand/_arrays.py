@@ -2,11 +2,23 @@
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import numpy as np
 
 from .errors import InputError
+
+
+def jsonable(x: Any) -> Any:
+    """``json.dumps``'s `default`: numpy arrays and scalars as lists and numbers, paths as text."""
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        return x.item()
+    if isinstance(x, os.PathLike):
+        return os.fspath(x)
+    raise TypeError(f"not JSON-able: {type(x).__name__}")
 
 
 def vector(name: str, x: Any, n: int) -> np.ndarray:

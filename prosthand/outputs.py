@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ._arrays import jsonable
 from .config import SimulateConfig
 from .errors import SimulationError
 from .experiment import Outcome, assemble, identifiable_estimates
@@ -152,7 +153,7 @@ def write_simulation(folder: RunFolder, result: SimulationResult, info: dict[str
 
 def summary_bytes(info: dict[str, Any]) -> bytes:
     """``summary.json``'s content: `info` as indented JSON."""
-    return (json.dumps(info, indent=2) + "\n").encode()
+    return (json.dumps(info, indent=2, default=jsonable) + "\n").encode()
 
 
 @dataclass(frozen=True)

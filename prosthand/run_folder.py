@@ -59,6 +59,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from ._arrays import jsonable
 from ._files import describe_kind, ensure_folder, remove_stale_temporaries, write_atomic
 from ._reading import read_regular
 from .errors import OutputError
@@ -432,7 +433,7 @@ class RunFolder:
         return [self.folder / f["name"] for f in self._record.get("files", [])] + [self.folder / RECORD]
 
     def _save_record(self) -> None:
-        write_atomic(self.folder / RECORD, (json.dumps(self._record, indent=2) + "\n").encode())
+        write_atomic(self.folder / RECORD, (json.dumps(self._record, indent=2, default=jsonable) + "\n").encode())
 
     # leaving ------------------------------------------------------------------------------------------
     def complete(self, final: bytes | None = None) -> None:

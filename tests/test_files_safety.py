@@ -534,3 +534,15 @@ def test_the_previous_runs_folder_is_not_an_output_folder(previous, capsys):
     assert _simulate(["--out", str(out)], capsys)[0] == 0
     code, _, err = _simulate(["--out", str(out / PREVIOUS)], capsys)
     assert code == 2 and "where prosthand keeps a previous run" in err
+
+
+def test_numpy_gains_from_the_api_are_written_as_numbers(hand, tmp_path):
+    from prosthand.config import GainsConfig, SimulateConfig
+    from prosthand.outputs import simulate_to_folder
+
+    config = SimulateConfig(controller="pd", gains=GainsConfig(KD=np.full(hand.nv, 0.01))).with_options(duration=0.3)
+    run = simulate_to_folder(hand, config, tmp_path / "out", scene=False)
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["config"]["gains"]["KD"] == [0.01] * hand.nv and is_complete(tmp_path / "out")
+    assert read_record(tmp_path / "out")["metadata"]["config"]["gains"]["KD"] == [0.01] * hand.nv
+    assert run.info["controller"] == "pd"

@@ -3,9 +3,12 @@
 With no arguments it runs the paper's scenario (Table 1 plan, 20 s, pi_hat(0) = 0)
 on the embedded hand, prints a table per joint and the identifiable parameter
 combinations estimated against true, and writes into ``--out`` (default
-``./prosthand-out``): ``results.npz`` and ``results.csv`` (time histories),
-``estimates.csv``, ``summary.json``, PNG plots (errors and angles per digit,
-torques, estimates) and ``scene.html`` (the motion, in a browser).
+``./prosthand-out``): ``results.npz`` and ``results.csv`` (time histories: q, its
+desired value, q_dot, its desired value, the error and the torque per joint),
+``estimates.csv``, ``summary.json`` (the metrics, and the configuration, versions,
+seed and commit that identify the run, as the CSV headers do), PNG plots (errors and
+angles per digit with the joint limits, torques with the effort limits, estimates)
+and ``scene.html`` (the motion, in a browser).
 
 The folder's record, ``prosthand-run.json``, lists the files of the run with their
 hashes and says ``"status": "complete"`` once every file is written. A run replaces

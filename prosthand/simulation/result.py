@@ -20,6 +20,7 @@ import numpy as np
 from ..errors import InputError
 from .._files import write_atomic
 from .._reading import read_npz
+from .._arrays import jsonable
 
 __all__ = ["SimulationResult", "JointMetrics", "ERROR_BOUND_DEG", "MAX_RESULTS_BYTES", "MAX_RESULTS_INFLATED"]
 
@@ -148,7 +149,7 @@ class SimulationResult:
             true_state=self.true_state, tau_peak=self.tau_peak, joint_names=np.array(self.joint_names),
             state_names=np.array(self.state_names, dtype=str),
             digits=np.array(json.dumps({d: list(i) for d, i in self.digits.items()})),
-            metadata=np.array(json.dumps(self.metadata, default=_jsonable)),
+            metadata=np.array(json.dumps(self.metadata, default=jsonable)),
             urdf=np.array(str(self.metadata.get("urdf", ""))))
         return write_atomic(path, buf.getvalue())
 
@@ -295,7 +296,7 @@ def _write_csv(path: str | Path, columns: list[str], table: np.ndarray, what: st
     header = io.StringIO()
     csv.writer(header, lineterminator="\n").writerow(columns)
     column_lines = header.getvalue().count("\n")  # more than 1 only for a name holding a line break
-    run = json.dumps(_run_description(metadata), default=_jsonable)  # one line: \n is escaped
+    run = json.dumps(_run_description(metadata), default=jsonable)  # one line: \n is escaped
     buf = io.StringIO()
     buf.write(f"# prosthand: {what}; comment lines, then a row of column names: read with numpy.loadtxt(path, "
               f'delimiter=",", skiprows={2 + column_lines}) or pandas.read_csv(path, skiprows=2)\n')
@@ -303,13 +304,3 @@ def _write_csv(path: str | Path, columns: list[str], table: np.ndarray, what: st
     buf.write(header.getvalue())
     np.savetxt(buf, table, fmt="%.10g", delimiter=",")
     return write_atomic(path, buf.getvalue().encode())
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    if isinstance(x, Path):
-        return str(x)
-    raise TypeError(f"not JSON-able: {type(x).__name__}")
