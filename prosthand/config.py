@@ -164,7 +164,7 @@ class SimulateConfig:
 
     def with_options(self, **changes: Any) -> "SimulateConfig":
         """A copy with command-line overrides (None values are ignored): controller, model, params,
-        duration (s), seed, mass_scale.
+        duration (s), seed, output_rate (Hz), mass_scale.
 
         `mass_scale` replaces ``plant.mass_scale``: a number (every body), a mapping of digit or body
         names to numbers, or a sequence of those (the repeated ``--mass-scale``), merged: either one
@@ -178,12 +178,12 @@ class SimulateConfig:
         """
         given = {key: value for key, value in changes.items() if value is not None}
         unknown = [key for key in given if key not in ("controller", "model", "params", "duration", "seed",
-                                                       "mass_scale")]
+                                                       "output_rate", "mass_scale")]
         if unknown:
             raise ConfigError(unknown[0], "is not an option of the simulation")
         # controller and model together: an override of one must not be checked against the other's old value
         out = replace(self, **{key: given[key] for key in ("controller", "model", "params") if key in given})
-        simulation = {key: given[key] for key in ("duration", "seed") if key in given}
+        simulation = {key: given[key] for key in ("duration", "seed", "output_rate") if key in given}
         if simulation:
             out = replace(out, simulation=replace(out.simulation, **simulation))
         if "mass_scale" in given:

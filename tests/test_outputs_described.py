@@ -159,3 +159,16 @@ def test_to_dataframe_has_the_csv_columns():
     assert list(frame.columns) == ["t_s"] + [f"{k}_{n}" for k in KINDS for n in ("a", "b")]
     np.testing.assert_array_equal(frame["error_rad_b"].to_numpy(), result.qd[:, 1] - result.q[:, 1])
     assert frame.attrs["run"]["seed"] == 1
+
+
+def test_output_rate_from_the_command_line_sets_the_results_grid(tmp_path, capsys):
+    from prosthand.cli import main
+    from prosthand.simulation import SimulationResult
+
+    out = tmp_path / "out"
+    assert main(["simulate", "--quiet", "--controller", "pd", "--duration", "1", "--output-rate", "100",
+                 "--out", str(out)]) == 0
+    capsys.readouterr()
+    result = SimulationResult.load(out / "results.npz")
+    np.testing.assert_allclose(np.diff(result.t), 0.01, rtol=1e-9)
+    assert result.t.size == 101 and result.metadata["config"]["simulation"]["output_rate"] == 100.0

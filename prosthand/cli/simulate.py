@@ -63,6 +63,9 @@ def add_parser(sub) -> None:
     p.add_argument("--params", choices=PARAMS, default=None,
                    help="adaptive law's parameters: Pinocchio's 10 per body, or the closed-form base set")
     p.add_argument("--duration", type=positive_number, default=None, metavar="S", help="simulated time, s (default 20)")
+    p.add_argument("--output-rate", type=positive_number, default=None, metavar="HZ",
+                   help="rate of the results' uniform time grid, Hz (default 500; 100 makes files 5 times smaller; "
+                        "the peak torque is over every step either way)")
     p.add_argument("--config", metavar="FILE.toml", default=None, help="gains, plan, perturbations (see prosthand.config)")
     p.add_argument("--model", choices=MODELS, default=None,
                    help="computed torque's model: nominal, the URDF as given (default), or true, the perturbed "
@@ -132,7 +135,7 @@ def print_table(info: dict, estimates) -> None:
 def run_command(args: argparse.Namespace) -> int:
     config = load_config(args.config).with_options(controller=args.controller, model=args.model,
                                                    params=args.params, duration=args.duration, seed=args.seed,
-                                                   mass_scale=args.mass_scale)
+                                                   output_rate=args.output_rate, mass_scale=args.mass_scale)
     out = None if args.no_files else output_path(args.out, "--out")
     hand = load_hand(args.urdf, lenient_inertia=args.lenient_inertia)
     progress = _Progress(not (args.quiet or args.json))

@@ -13,7 +13,8 @@ from .base_parameters import base_map, base_parameter_names, link_parameters, ne
 from .chain import PlanarChain, planar_chain, planar_chains
 from .closed_form import (ClosedFormHand, coriolis_matrix, coriolis_vector, gravity, mass_matrix,
                           slotine_li_regressor)
+from .numerical_base import NumericalBase
 
 __all__ = ["PlanarChain", "planar_chain", "planar_chains", "ClosedFormHand", "mass_matrix", "coriolis_matrix",
            "coriolis_vector", "gravity", "slotine_li_regressor", "base_parameter_names", "base_map",
-           "link_parameters", "needs_lateral"]
+           "link_parameters", "needs_lateral", "NumericalBase"]
