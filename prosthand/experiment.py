@@ -30,6 +30,7 @@ import numpy as np
 
 from .config import SimulateConfig
 from .control import AdaptiveController, ComputedTorqueController, Controller, Gains, PDController
+from .control.adaptive import RegressorDynamics
 from .control.base import _positive
 from ._reading import expect_type
 from .errors import ChainError, ConfigError, InputError, URDFError
@@ -101,8 +102,11 @@ def build_controller(hand: Hand, config: SimulateConfig) -> Controller:
 
     Raises:
         InputError: `hand` is not a Hand or `config` not a SimulateConfig.
-        ConfigError: A gain of the wrong length or out of range, or base parameters on a hand
-            without planar chains.
+        ConfigError: A gain of the wrong length or out of range.
+
+    ``params = "base"`` uses the closed-form base set where every digit is a planar chain
+    (:class:`~prosthand.dynamics.ClosedFormHand`), else the numerical one
+    (:class:`~prosthand.dynamics.NumericalBase`).
     """
     _check_arguments(hand, config)
     g = config.gains
@@ -112,16 +116,7 @@ def build_controller(hand: Hand, config: SimulateConfig) -> Controller:
         return PDController(hand.nv, Kp=kp, Kd=g.Kv if g.Kv is not None else kd)
     if config.controller == "computed-torque":
         return ComputedTorqueController(hand, Lambda=g.Lambda, Kp=g.Kp, Kv=g.Kv)
-    if config.params == "base":
-        from .dynamics import ClosedFormHand
-
-        try:
-            dynamics = ClosedFormHand(hand)
-        except ChainError as exc:
-            raise ConfigError("params", f"'base' needs planar chains of revolute joints ({exc}); "
-                              "use params = 'standard'", "base") from None
-    else:
-        dynamics = hand
+    dynamics = _base_dynamics(hand) if config.params == "base" else hand
     gains = Gains.create(hand.nv, dynamics.n_parameters, Lambda=g.Lambda, KD=g.KD, Gamma_inv=g.Gamma_inv)
     return AdaptiveController(dynamics, gains)
 
@@ -270,11 +265,19 @@ def _urdf_record(hand: Hand) -> str:
 def _true_state(plant: Hand, config: SimulateConfig) -> np.ndarray:
     if config.controller != "adaptive":
         return np.zeros(0)
-    if config.params == "base":
-        from .dynamics import ClosedFormHand
+    return _base_dynamics(plant).parameters() if config.params == "base" else plant.parameters()
 
-        return ClosedFormHand(plant).parameters()
-    return plant.parameters()
+
+def _base_dynamics(hand: Hand) -> RegressorDynamics:
+    """The base-parameter backend: the closed form where every digit is a planar chain, else the numerical
+    base set (:class:`~prosthand.dynamics.numerical_base.NumericalBase`, QR of the seeded stacked regressor;
+    the regressor does not depend on the inertial parameters, so a perturbed plant gets the same base set)."""
+    from .dynamics import ClosedFormHand, NumericalBase
+
+    try:
+        return ClosedFormHand(hand)
+    except ChainError:
+        return NumericalBase(hand)
 
 
 def identifiable_estimates(result: SimulationResult, hand: Hand) -> tuple[list[str], np.ndarray, np.ndarray] | None:

@@ -69,6 +69,11 @@ def pivoted_qr(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.triu(r[:min(m, n)]), perm
 
 
+def _coefficient(c: float) -> str:
+    """``"0.0016 "`` for a coefficient, nothing for 1 (to round-off)."""
+    return "" if abs(c - 1.0) <= NAME_TOL else f"{c:.6g} "
+
+
 class NumericalBase:
     """The base parameters of any :class:`~prosthand.model.Hand`, found numerically.
 
@@ -81,7 +86,8 @@ class NumericalBase:
 
     Attributes:
         rank: r, the number of base parameters (42 for the paper's hand, 94 for Allegro).
-        columns: (r,) indices of the base columns in the standard parameter vector.
+        columns: (r,) indices of the base columns in the standard parameter vector, increasing
+            (the base parameters follow the standard layout, body by body).
         nv, nq, digits, joint_names: The hand's.
 
     Raises:
@@ -112,10 +118,12 @@ class NumericalBase:
                              "acts on the joint torques)", hand.urdf_path)
         self.rank = int(np.count_nonzero(diag > self.rtol * diag[0]))
         r = self.rank
-        self.columns = perm[:r].copy()
-        self._map = np.zeros((r, n_standard))
-        self._map[:, perm[:r]] = np.eye(r)
-        self._map[:, perm[r:]] = np.linalg.solve(r_factor[:r, :r], r_factor[:r, r:])
+        pivot_map = np.zeros((r, n_standard))
+        pivot_map[:, perm[:r]] = np.eye(r)
+        pivot_map[:, perm[r:]] = np.linalg.solve(r_factor[:r, :r], r_factor[:r, r:])
+        order = np.argsort(perm[:r])  # base parameters in the standard order of their columns (body by body)
+        self.columns = perm[:r][order]
+        self._map = pivot_map[order]
         self._map.setflags(write=False)
         self._names = self._combination_names(hand.parameter_names())
 
@@ -130,7 +138,7 @@ class NumericalBase:
         """``"<base column> + c <name> - ..."`` per base parameter, the others in standard order."""
         out = []
         for row, lead in zip(self._map, self.columns):
-            terms = [f"{'-' if c < 0 else '+'} {abs(c):.6g} {standard[j]}" for j, c in enumerate(row)
+            terms = [f"{'-' if c < 0 else '+'} {_coefficient(abs(c))}{standard[j]}" for j, c in enumerate(row)
                      if j != lead and abs(c) > NAME_TOL]
             out.append(" ".join([standard[lead]] + terms))
         return out
