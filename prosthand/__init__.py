@@ -19,6 +19,10 @@ def __getattr__(name: str):
         from . import model
 
         return getattr(model, name)
+    if name == "models":  # prosthand.models.find(...) after a bare `import prosthand`
+        import importlib
+
+        return importlib.import_module(".models", __name__)
     raise AttributeError(f"module 'prosthand' has no attribute '{name}'")
 
 __all__ = [

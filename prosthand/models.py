@@ -19,6 +19,7 @@ import functools
 import importlib.metadata
 from collections import Counter
 from pathlib import Path
+from typing import NamedTuple
 
 from .errors import InputError
 
@@ -36,7 +37,7 @@ def robots_folder() -> Path:
     Raises:
         InputError: example-robot-data is not installed, or ships no URDF under ``robots/``.
     """
-    return _catalogue()[0]
+    return _catalogue().root
 
 
 def available() -> list[tuple[str, Path]]:
@@ -44,14 +45,14 @@ def available() -> list[tuple[str, Path]]:
 
     Returns:
         ``(name, path)`` pairs: ``("prosthand", default_urdf_path())``, then one per URDF file of
-        example-robot-data (absolute paths), sorted by name. Ambiguous stems are ``package/stem``.
+        example-robot-data (absolute paths), sorted by name (ignoring case). Ambiguous stems are ``package/stem``.
 
     Raises:
         InputError: example-robot-data is not installed (see :func:`robots_folder`).
     """
     from .model.hand import default_urdf_path  # Pinocchio only when needed
 
-    return [(EMBEDDED, default_urdf_path())] + sorted(_catalogue()[1].items())
+    return [(EMBEDDED, default_urdf_path())] + sorted(_catalogue().by_name.items(), key=lambda item: item[0].lower())
 
 
 def find(name: str) -> Path:
@@ -65,7 +66,8 @@ def find(name: str) -> Path:
 
     Raises:
         InputError: `name` is not a str, or no model has that name (the message lists the
-            close matches), or example-robot-data is not installed.
+            close matches), or it is a stem that several packages share (the message lists their
+            ``package/stem`` names), or example-robot-data is not installed.
     """
     if not isinstance(name, str):
         raise InputError("model", f"expected a model name (a str such as 'allegro_right_hand'), "
@@ -75,19 +77,31 @@ def find(name: str) -> Path:
         from .model.hand import default_urdf_path
 
         return default_urdf_path()
-    root, by_name, qualified = _catalogue()
-    if key in by_name or key in qualified:
-        return by_name.get(key) or qualified[key]
-    names = [EMBEDDED, *by_name]
+    catalogue = _catalogue()
+    for names in (catalogue.by_name, catalogue.qualified):
+        if key in names:
+            return names[key]
+    shared = [q for q in catalogue.qualified if q.split("/", 1)[1] == key]
+    if shared:  # a stem of several packages
+        raise InputError("model", f"'{key}' names {len(shared)} robots of {_DISTRIBUTION}; give one of "
+                         + ", ".join(f"'{q}'" for q in shared), name)
+    names = [EMBEDDED, *catalogue.by_name]
     close = difflib.get_close_matches(key, names, n=_CLOSE_MATCHES, cutoff=0.6)
     hint = ("close matches: " + ", ".join(f"'{c}'" for c in close)) if close else "no close match"
     raise InputError("model", f"'{key}' is neither the embedded hand '{EMBEDDED}' nor a robot of "
-                     f"{_DISTRIBUTION} ({root}); {hint}; `prosthand models` lists all {len(names)}", name)
+                     f"{_DISTRIBUTION} {catalogue.version}; {hint}; `prosthand models` lists all {len(names)}", name)
 
 
-@functools.lru_cache(maxsize=1)
-def _catalogue() -> tuple[Path, dict[str, Path], dict[str, Path]]:
-    """(robots folder, {listed name: path}, {package/stem: path}) of the installed example-robot-data."""
+class _Catalogue(NamedTuple):
+    root: Path  # the robots/ folder
+    version: str  # example-robot-data's
+    by_name: dict[str, Path]  # the names available() lists
+    qualified: dict[str, Path]  # package/stem of every file
+
+
+@functools.lru_cache(maxsize=1)  # the installed files do not change while prosthand runs
+def _catalogue() -> _Catalogue:
+    """The URDF files of the installed example-robot-data."""
     try:
         dist = importlib.metadata.distribution(_DISTRIBUTION)
     except importlib.metadata.PackageNotFoundError:
@@ -111,4 +125,4 @@ def _catalogue() -> tuple[Path, dict[str, Path], dict[str, Path]]:
     stems = Counter(key.split("/", 1)[1] for key in qualified)
     by_name = {(key.split("/", 1)[1] if stems[key.split("/", 1)[1]] == 1 else key): path
                for key, path in qualified.items()}
-    return root, by_name, qualified
+    return _Catalogue(root, dist.version, by_name, qualified)

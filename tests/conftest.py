@@ -2,29 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.metadata
-from pathlib import Path
-
 import numpy as np
 import pinocchio as pin
 import pytest
 
 import prosthand
+import prosthand.models
 
-
-def erd_robots() -> Path:
-    """example-robot-data's ``robots`` folder, found from the installed distribution's files."""
-    dist = importlib.metadata.distribution("example-robot-data")
-    for f in dist.files or ():
-        parts = Path(str(f)).parts
-        if "robots" in parts and parts[-1].endswith(".urdf"):
-            root = Path(str(dist.locate_file(f)))
-            return root.parents[len(parts) - parts.index("robots") - 2]
-    raise FileNotFoundError("example-robot-data ships no robots/ folder")
-
-
-DOUBLE_PENDULUM = erd_robots() / "double_pendulum_description" / "urdf" / "double_pendulum_simple.urdf"
-ALLEGRO = erd_robots() / "allegro_hand_description" / "urdf" / "allegro_right_hand.urdf"
+DOUBLE_PENDULUM = prosthand.models.find("double_pendulum_simple")  # example-robot-data's, by name
+ALLEGRO = prosthand.models.find("allegro_right_hand")
 
 
 @pytest.fixture(scope="session")

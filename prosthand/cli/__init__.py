@@ -31,7 +31,7 @@ from collections.abc import Sequence
 
 from ..errors import ProsthandError
 
-_SUBCOMMANDS = ("info", "crosscheck", "simulate", "scene", "compare", "config")
+_SUBCOMMANDS = ("info", "crosscheck", "simulate", "scene", "compare", "config", "models")
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 _INTEGER = re.compile(r"[+-]?\d+")
 
@@ -58,7 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
 def add_urdf_options(parser: argparse.ArgumentParser) -> None:
     """The ``--urdf`` and ``--lenient-inertia`` options shared by the subcommands."""
     parser.add_argument("--urdf", metavar="PATH", default=None,
-                        help="a fixed-base URDF of revolute/prismatic joints (default: the embedded hand)")
+                        help="a fixed-base URDF of revolute/prismatic joints, or erd:NAME for one example-robot-data "
+                             "ships (`prosthand models` lists them; default: the embedded hand)")
     parser.add_argument("--lenient-inertia", action="store_true",
                         help="accept link inertias that break the triangle inequality, with a warning")
 

@@ -48,7 +48,10 @@ def load_hand(path: str | os.PathLike[str] | None = None, *,
     """Load and validate a fixed-base URDF of revolute and prismatic joints.
 
     Args:
-        path: The URDF file; ``None`` for the embedded 14-DOF hand.
+        path: The URDF file; ``None`` for the embedded 14-DOF hand; a str ``"erd:NAME"`` for a
+            robot that example-robot-data installs, by name (``"erd:allegro_right_hand"``, see
+            :mod:`prosthand.models`: found among the installed files, never downloaded). A file
+            whose name starts with ``erd:`` is given as ``"./erd:..."``.
         gravity: (3,) gravity in the root link's frame, m/s^2.
         lenient_inertia: Accept, with a :class:`~prosthand.errors.URDFWarning`, link
             inertias that break the triangle inequality (e.g. the Allegro hand's
@@ -60,8 +63,13 @@ def load_hand(path: str | os.PathLike[str] | None = None, *,
     Raises:
         URDFError: The file is unreadable or not a valid model (see :mod:`prosthand.model.urdf`), or a
             mesh it names is missing, empty, too large or corrupt (see :mod:`prosthand.model.meshes`).
-        InputError: `gravity` is not three finite numbers.
+        InputError: `gravity` is not three finite numbers, or ``erd:NAME`` names no installed robot
+            (the message lists close matches).
     """
+    if isinstance(path, str) and path.startswith("erd:"):  # a shipped robot by name
+        from ..models import find
+
+        path = find(path)
     g = vector("gravity", gravity, 3)
     description = read_urdf(default_urdf_path() if path is None else path, lenient_inertia=lenient_inertia)
     check_meshes(description)
