@@ -12,7 +12,8 @@ def main() -> int:
     """Run ``prosthand`` with ``sys.argv``; returns the exit status (130 after Ctrl-C)."""
     try:
         from .cli import main as run
-    except KeyboardInterrupt:
+
+        return run()
+    except KeyboardInterrupt:  # during the imports, or one that escaped main's own handling
         print("prosthand: interrupted", file=sys.stderr)
         return 130
-    return run()

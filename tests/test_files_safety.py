@@ -218,7 +218,7 @@ def test_a_killed_run_leaves_no_folder_that_reads_as_finished(previous, capsys, 
     _, err = proc.communicate(timeout=120)
     if proc.returncode == 0:
         pytest.skip(f"the run finished before the signal arrived: {err} {status_lines}")  # pragma: no cover - it simulates for seconds
-    assert proc.returncode == status and "Traceback" not in err
+    assert proc.returncode == status and "Traceback" not in err, (err, status_lines)
     if line:
         assert err.count("\n") == 1 and line in err
     assert not is_complete(out) and not (out / "summary.json").exists()

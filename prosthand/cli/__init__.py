@@ -9,7 +9,8 @@ one line on stderr, never a traceback:
   (128 + SIGPIPE, as a shell reports a program killed by its pipe);
 - the standard output unwritable (a full disk): one line, status 2;
 - Ctrl-C (SIGINT): status 130; SIGTERM: status 143. Both unwind the program, so that no
-  temporary file is left and an output folder's record says "interrupted";
+  temporary file is left and an output folder's record says "interrupted" (a second signal
+  while it unwinds is noted, not raised again);
 - anything else (a bug in prosthand, out of memory): one line naming the exception, status 1;
   ``PROSTHAND_DEBUG=1`` shows the traceback.
 
@@ -96,7 +97,7 @@ def natural_number(text: str) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``prosthand`` console script; returns the exit status."""
     command = "prosthand"
-    restore = _handle_sigterm()
+    restore = _handle_signals()
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
@@ -106,6 +107,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             warnings.simplefilter("ignore", DeprecationWarning)  # the dependencies' own, not for our users
             warnings.showwarning = _one_line_warning
             status = int(args.func(args) or 0)
+            check_stop()  # a stop whose exception was lost on the way still ends as a stop
             sys.stdout.flush()  # a full disk or a closed pipe shows here, not at exit
             return status
     except ProsthandError as exc:
@@ -153,17 +155,46 @@ def _silence_stdout() -> None:
         pass
 
 
-def _handle_sigterm():
-    """Make SIGTERM raise :class:`Terminated` in the main thread while main runs; returns the undo."""
+_stop: dict[str, int | None] = {"signal": None}  # the first SIGINT or SIGTERM while main runs
+
+
+def _handle_signals():
+    """While :func:`main` runs: SIGINT raises ``KeyboardInterrupt`` and SIGTERM :class:`Terminated`, once.
+
+    A second signal while the program unwinds only notes itself (it must not cut the clean-up of
+    the first short). The signal is also remembered, so that :func:`check_stop` at the command's
+    safe points stops the program even if the first exception was lost (raised inside third-party
+    code that swallowed it). Returns the undo.
+    """
+    _stop["signal"] = None
     try:
-        previous = signal.signal(signal.SIGTERM, _raise_terminated)
-    except (ValueError, OSError):  # not the main thread (e.g. main called from a worker thread)
+        previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})  # an inherited block
+    except (ValueError, OSError, AttributeError):  # not the main thread (e.g. main called from a worker thread)
         return lambda: None
-    return lambda: signal.signal(signal.SIGTERM, previous)
+
+    def restore() -> None:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+    return restore
 
 
-def _raise_terminated(signum, frame) -> None:
-    raise Terminated()
+def _on_signal(signum, frame) -> None:
+    first = _stop["signal"] is None
+    _stop["signal"] = signum
+    if first:
+        _raise_stop(signum)
+
+
+def _raise_stop(signum: int) -> None:
+    raise KeyboardInterrupt() if signum == signal.SIGINT else Terminated()
+
+
+def check_stop() -> None:
+    """Raise the stop a SIGINT or SIGTERM asked for (a command's safe point: progress, between phases)."""
+    if _stop["signal"] is not None:
+        _raise_stop(_stop["signal"])
 
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:

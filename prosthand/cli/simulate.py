@@ -30,7 +30,7 @@ from ..experiment import run
 from ..model import load_hand
 from ..outputs import describe, simulate_to_folder
 from .._files import output_path
-from . import natural_number, positive_number
+from . import check_stop, natural_number, positive_number
 
 
 def mass_scale(text: str) -> float | dict[str, float]:
@@ -89,6 +89,7 @@ class _Progress:
         self.started = time.perf_counter()
 
     def __call__(self, fraction: float) -> None:
+        check_stop()  # a safe point about a hundred times per run
         if self.enabled:
             bar = "#" * int(30 * fraction)
             sys.stderr.write(f"\rsimulating [{bar:<30}] {100 * fraction:5.1f} %  {time.perf_counter() - self.started:5.1f} s")
@@ -141,6 +142,7 @@ def run_command(args: argparse.Namespace) -> int:
     progress = _Progress(not (args.quiet or args.json))
 
     def report(info: dict, estimates) -> None:
+        check_stop()  # between the simulation and the files
         progress.close()
         if not args.json:
             print_table(info, estimates)
