@@ -123,7 +123,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if exc.errno == errno.EPIPE:
             _silence_stdout()
             return 141
-        _silence_stdout()
+        if exc.filename is not None:  # a file the command touched (prosthand's checks should have named it)
+            return _fail(command, f"error: {exc.filename}: {exc.strerror or exc}", 2)
+        _silence_stdout()  # no file: the standard output (a full disk)
         return _fail(command, f"error: cannot write the output ({exc.strerror or exc})", 2)
     except MemoryError:
         return _fail(command, "error: out of memory", 1)
