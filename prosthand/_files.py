@@ -78,13 +78,15 @@ def output_file(path, what: str = "path") -> Path:
     return target
 
 
+_KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISLNK, "a symbolic link"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
+          (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"),
+          (stat.S_ISREG, "a regular file"))
+
+
 def describe_kind(mode: int) -> str:
-    """What a ``st_mode`` is, in words: "a folder", "a symbolic link", "a device", ..."""
-    for test, text in ((stat.S_ISDIR, "a folder"), (stat.S_ISLNK, "a symbolic link"), (stat.S_ISCHR, "a device"),
-                       (stat.S_ISBLK, "a device"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket")):
-        if test(mode):
-            return text
-    return "a regular file" if stat.S_ISREG(mode) else "not a regular file"
+    """What a ``st_mode`` is, in words: "a folder", "a symbolic link", "a FIFO (named pipe)", ... (one wording
+    for every reader's and writer's message)."""
+    return next((text for test, text in _KINDS if test(mode)), "a special file")
 
 
 def write_atomic(path: str | os.PathLike[str], data: bytes) -> Path:

@@ -32,6 +32,7 @@ from typing import IO, Any
 import numpy as np
 from numpy.lib import format as npy_format
 
+from ._files import describe_kind
 from .errors import InputError, ProsthandError
 
 __all__ = ["open_regular", "read_regular", "read_npz", "expect_type", "MAX_NPZ_MEMBERS"]
@@ -43,12 +44,6 @@ _DEFLATE_MAX_RATIO = 1032  # deflate's largest expansion, bytes out per byte in
 _EOCD = struct.Struct("<4s4H2LH")  # end of central directory record, without its comment
 _ZIP64_LOCATOR = b"PK\x06\x07"
 _MEMBER_NAME = re.compile(r"[^/\\]+\.npy")
-_KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
-          (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
-
-
-def _kind(mode: int) -> str:
-    return next((text for test, text in _KINDS if test(mode)), "a special file")
 
 
 def open_regular(path: str | os.PathLike[str], max_bytes: int, fail: Fail, *, what: str = "files") -> IO[bytes]:
@@ -74,7 +69,7 @@ def open_regular(path: str | os.PathLike[str], max_bytes: int, fail: Fail, *, wh
     except (OSError, ValueError) as exc:  # ValueError: a NUL in the path
         raise fail(f"cannot be read ({getattr(exc, 'strerror', None) or exc})") from None
     if not stat.S_ISREG(before.st_mode):
-        raise fail(f"is {_kind(before.st_mode)}; expected a regular file")
+        raise fail(f"is {describe_kind(before.st_mode)}; expected a regular file")
     try:
         descriptor = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
     except OSError as exc:
@@ -82,7 +77,7 @@ def open_regular(path: str | os.PathLike[str], max_bytes: int, fail: Fail, *, wh
     try:
         status = os.fstat(descriptor)  # what was opened, in case the path changed since the stat
         if not stat.S_ISREG(status.st_mode):
-            raise fail(f"is {_kind(status.st_mode)}; expected a regular file")
+            raise fail(f"is {describe_kind(status.st_mode)}; expected a regular file")
         if status.st_size > max_bytes:
             raise fail(f"is {status.st_size} bytes; {what} over {max_bytes} bytes are refused")
         return os.fdopen(descriptor, "rb")

@@ -190,9 +190,7 @@ class Experiment:
         Raises:
             SimulationError: The run failed (its ``partial`` holds the results so far).
         """
-        if progress is not None and not callable(progress):
-            raise InputError("progress", f"expected a function of the completed fraction, got "
-                             f"{type(progress).__name__}", progress)
+        _check_progress(progress)
         result = simulate(self.plant, self.controller, self.plan, self.options, self.config.plant,
                           progress=progress, metadata=self.metadata)
         return Outcome(result, self.plan, self.scenario, self.plant, self.controller)
@@ -241,10 +239,14 @@ def run(hand: Hand, config: SimulateConfig = SimulateConfig(), *,
         ConfigError: An invalid option for this hand. SimulationError: the run failed
             (its ``partial`` holds the results so far).
     """
+    _check_progress(progress)  # before the assembly: a wrong argument costs nothing
+    return assemble(hand, config).run(progress)
+
+
+def _check_progress(progress) -> None:
     if progress is not None and not callable(progress):
         raise InputError("progress", f"expected a function of the completed fraction, got {type(progress).__name__}",
                          progress)
-    return assemble(hand, config).run(progress)
 
 
 def _check_arguments(hand: Hand, config: SimulateConfig) -> None:

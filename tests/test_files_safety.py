@@ -12,6 +12,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -261,13 +262,13 @@ def test_write_atomic_never_replaces_links_fifos_devices_or_folders(tmp_path):
     link.symlink_to(real)
     fifo = tmp_path / "fifo.html"
     os.mkfifo(fifo)
-    targets = {link: "a symbolic link", fifo: "a FIFO", tmp_path: "a folder"}
+    targets = {link: "a symbolic link", fifo: "a FIFO (named pipe)", tmp_path: "a folder"}
     if os.geteuid() == 0:  # a device node like /dev/null (made here, not the real one)
         device = tmp_path / "null"
         os.mknod(device, 0o666 | 0o020000, os.makedev(1, 3))
-        targets[device] = "a device"
+        targets[device] = "a character device"
     for target, kind in targets.items():
-        with pytest.raises(OutputError, match=f"is {kind}, not a regular file"):
+        with pytest.raises(OutputError, match=re.escape(f"is {kind}, not a regular file")):
             _files.write_atomic(target, b"new")
     assert link.is_symlink() and real.read_bytes() == b"kept" and fifo.is_fifo()
     assert not list(tmp_path.glob(".*.tmp"))
@@ -277,7 +278,7 @@ def test_scene_refuses_dev_null_before_any_work(tmp_path, capsys):
     fifo = tmp_path / "out.html"
     os.mkfifo(fifo)
     assert main(["scene", "--out", str(fifo)]) == 2
-    assert "is a FIFO, not a regular file" in capsys.readouterr().err and fifo.is_fifo()
+    assert "is a FIFO (named pipe), not a regular file" in capsys.readouterr().err and fifo.is_fifo()
     link = tmp_path / "stdout.html"
     link.symlink_to("/dev/stdout")
     assert main(["scene", "--out", str(link)]) == 2 and link.is_symlink()
