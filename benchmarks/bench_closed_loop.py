@@ -58,7 +58,7 @@ from prosthand.control import Gains
 from prosthand.dynamics import ClosedFormHand, PlanarChain, planar_chains
 from prosthand.experiment import build_controller, run
 from prosthand.planning import paper_plan
-from prosthand.simulation.reference import ReferenceTable
+from prosthand.simulation import ReferenceTable
 
 RUNS = (("adaptive/standard", "adaptive", "standard"), ("adaptive/base", "adaptive", "base"),
         ("computed-torque", "computed-torque", "standard"), ("pd", "pd", "standard"))
@@ -250,7 +250,7 @@ def controller_steps(hand: Hand, budget: dict) -> list[dict]:
         state = law.dynamics.parameters()
         lam = law.gains.Lambda
         qr_dot, qr_ddot = qd_dot + lam * (qd - q), qd_ddot + lam * (qd_dot - v)
-        step = measure(lambda: law.output(q, v, qd, qd_dot, qd_ddot, state), **budget)
+        step = measure(lambda: law.output(2.0, q, v, qd, qd_dot, qd_ddot, state), **budget)
         regressor = measure(lambda: law.dynamics.slotine_li_unchecked(q, v, qr_dot, qr_ddot), **budget)
         entry = {"params": params, "us_median": step.median_s * 1e6, "us_iqr": step.iqr_s * 1e6,
                  "regressor_us": regressor.median_s * 1e6, "bare_pinocchio_regressor_us": None}

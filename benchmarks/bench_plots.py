@@ -1,12 +1,15 @@
 """The cost of a run's files against its simulation: plots (serial and with a forked helper), data, scene.
 
-What ``prosthand simulate`` writes after its simulation (``prosthand.outputs.write_simulation``),
-timed piece by piece on one result: ``plot_all`` (the 12 PNGs of the paper's scenario, with the
-hand's limits) with ``workers=1`` and ``workers=2``, ``results.npz``, ``results.csv``,
-``estimates.csv`` and ``scene.html``; and each kind of figure alone (build, then render to PNG
-bytes; CPU time of this process). Every number is the median of ``--repeats`` runs (wall time,
-``time.perf_counter``). The target, reported and not asserted: all files within the
-simulation's own wall time plus one second.
+What ``prosthand simulate`` writes after its simulation (``prosthand.outputs.write_simulation``):
+first the whole of it, into a fresh output folder, with ``workers=2`` as ``prosthand simulate``
+runs it (plots rendered in a forked helper while this process writes the data and the scene) and
+with ``workers=1``; then piece by piece on the same result: ``plot_all`` (the 12 PNGs of the
+paper's scenario, with the hand's limits) with ``workers=1`` and ``workers=2``, ``results.npz``,
+``results.csv``, ``estimates.csv`` (as simulate writes it: 10 Hz, 7 digits) and ``scene.html``; and
+each kind of figure alone (build, then render to PNG bytes; CPU time of this process). Every number
+is the median of ``--repeats`` runs (wall time, ``time.perf_counter``). The target, reported and not
+asserted: all files (``write_simulation`` with ``workers=2``) within the simulation's own wall time
+plus one second.
 
 Usage::
 
@@ -31,7 +34,9 @@ from _common import emit, machine, machine_text, median_of, table, verdict
 from prosthand import load_hand
 from prosthand.config import SimulateConfig
 from prosthand.experiment import identifiable_estimates, run
-from prosthand.outputs import scene_fps
+from prosthand.outputs import (ESTIMATES_DIGITS, ESTIMATES_RATE, estimate_output_bytes, scene_fps,
+                                simulation_outputs, summary, summary_bytes, write_simulation)
+from prosthand.run_folder import RunFolder
 from prosthand.plots import plot_all, plot_angles, plot_errors, plot_estimates, plot_torques
 from prosthand.simulation import SimulationResult
 from prosthand.visualization import export_scene
@@ -50,16 +55,32 @@ def _size(paths) -> int:
     return sum(Path(p).stat().st_size for p in (paths if isinstance(paths, list) else [paths]))
 
 
+def _write_run(result: SimulationResult, hand, folder: Path, estimates, workers: int) -> list[Path]:
+    """Every file of ``prosthand simulate`` for `result` into the new folder `folder`, as simulate writes them."""
+    config = SimulateConfig()
+    info = summary(result, "paper", "adaptive", "standard")
+    with RunFolder(folder, simulation_outputs(hand, config), command="simulate", final="summary.json",
+                   bytes_needed=estimate_output_bytes(hand, config)) as run_folder:
+        write_simulation(run_folder, result, info, estimates, hand, workers=workers)
+        run_folder.complete(summary_bytes(info))
+    return [p for p in folder.iterdir() if p.is_file()]
+
+
 def time_files(result: SimulationResult, hand, folder: Path, repeats: int) -> list[dict]:
     """Wall time (median) and size of each output of `result` written into `folder`."""
     estimates = identifiable_estimates(result, hand)
     fps = scene_fps(float(result.t[-1] - result.t[0]))
+    runs = iter(range(10 ** 6))
     writers = {
+        "write_simulation, workers=2 (all files)": lambda: _write_run(result, hand, folder / f"run{next(runs)}",
+                                                                      estimates, 2),
+        "write_simulation, workers=1": lambda: _write_run(result, hand, folder / f"run{next(runs)}", estimates, 1),
         "plot_all, workers=2 (12 PNGs)": lambda: plot_all(result, folder, estimates, hand=hand, workers=2),
         "plot_all, workers=1": lambda: plot_all(result, folder, estimates, hand=hand, workers=1),
         "results.npz": lambda: result.save(folder / "results.npz"),
         "results.csv": lambda: result.to_csv(folder / "results.csv"),
-        "estimates.csv": lambda: result.estimates_to_csv(folder / "estimates.csv"),
+        "estimates.csv": lambda: result.estimates_to_csv(folder / "estimates.csv", rate=ESTIMATES_RATE,
+                                                         digits=ESTIMATES_DIGITS),
         "scene.html": lambda: export_scene(hand, folder / "scene.html", trajectory=(result.t, result.q), fps=fps),
     }
     rows = []
@@ -101,7 +122,7 @@ def render(info: dict, document: dict) -> str:
         machine_text(info),
         f"simulation wall time: {document['simulation_wall_s']:.3f} s",
         table(["file", "wall s", "kB"], files),
-        f"all files (plot_all with workers=2, and the data and scene): {total:.3f} s; target <= simulation + 1 s = "
+        f"all files (write_simulation with workers=2, as prosthand simulate): {total:.3f} s; target <= simulation + 1 s = "
         f"{target:.3f} s: {verdict(total <= target)}",
         table(["figure", "build, ms CPU", "render to PNG, ms CPU"], figures)])
 
@@ -122,11 +143,9 @@ def main() -> None:
         result = run(hand, config).result
     with tempfile.TemporaryDirectory() as folder:
         files = time_files(result, hand, Path(folder), repeats)
-    others = sum(r["wall_s"] for r in files if not r["name"].startswith("plot_all"))
-    plots = next(r["wall_s"] for r in files if r["name"].startswith("plot_all, workers=2"))
     simulation = float(result.metadata["wall_time_s"])
     document = {"machine": machine(), "simulation_wall_s": simulation, "files": files,
-                "files_total_s": others + plots, "target_s": simulation + 1.0,
+                "files_total_s": files[0]["wall_s"], "target_s": simulation + 1.0,
                 "figures": time_figures(result, hand, repeats)}
     emit(document, render(document["machine"], document), args.json)
 

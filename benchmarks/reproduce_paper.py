@@ -50,13 +50,13 @@ def main() -> int:
     for name, config, scale in CASES:
         result = run(hand, config.with_options(mass_scale=scale)).result
         metrics = result.metrics()
-        worst = max(metrics, key=lambda m: m.max_abs_err_after_1s_deg)
+        worst = max(metrics, key=lambda m: m.max_abs_err_after_deg)
         settle = [m.settle_time_s for m in metrics]
         rows.append({"controller": name, "mass_scale": scale,
-                     "worst_err_after_1s_deg": worst.max_abs_err_after_1s_deg, "worst_joint": worst.name,
+                     "worst_err_after_1s_deg": worst.max_abs_err_after_deg, "worst_joint": worst.name,
                      "worst_settle_s": None if None in settle else max(settle),
                      "peak_torque_Nm": max(m.peak_torque_Nm for m in metrics),
-                     "all_below_1deg_after_1s": worst.max_abs_err_after_1s_deg < 1.0,
+                     "all_below_1deg_after_1s": worst.max_abs_err_after_deg < 1.0,
                      "wall_s": result.metadata["wall_time_s"], "steps": result.metadata["steps"]})
     if args.json:
         print(json.dumps(rows, indent=2))

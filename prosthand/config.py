@@ -4,7 +4,8 @@ The default is the paper's scenario (docs/model.md). A TOML file overrides any
 part of it; unknown keys are errors (a typo must not silently fall back to a
 default). Every key, with its default::
 
-    controller = "adaptive"        # adaptive | computed-torque | pd
+    controller = "adaptive"        # adaptive | computed-torque | pd | adaptive-natural | composite-gradient
+                                   # | composite-natural (prosthand.identification)
     model = "nominal"              # computed torque's model: nominal (the URDF as given) | true (the plant's)
     params = "standard"            # standard (Pinocchio, 10 per body) | base (closed form)
 
@@ -14,8 +15,15 @@ default). Every key, with its default::
     Gamma_inv = 3e-3               # adaptation rate, number or one per parameter
     # Kp, Kv: computed torque (1/s^2, 1/s; default Lambda^2, 2 Lambda) and
     # PD (N m/rad, N m s/rad; default KD Lambda, KD)
+    # gamma, prior_density_scale, filter_rate, prediction_gain, information_rate: the natural and composite
+    # laws (prosthand.identification; unset: their defaults)
 
     [plan]                         # the paper's Table 1; see prosthand.planning.PaperScenario.from_dict
+    # kind = "fingertip"           # paper | fingertip (any hand; prosthand.fingertips) | joint-cubic
+                                   # (unset: paper where the hand has the paper's digits, else joint-cubic)
+    ik = "closed-form"             # the paper plan's IK: closed-form | numerical
+    limits = "report"              # report (paper plan's default: excursions reported) | respect (kept inside;
+                                   # fingertip plans' default)
     tf = 20.0
     [plan.thumb]
     start = [0.035, 0.060]
@@ -24,6 +32,7 @@ default). Every key, with its default::
     [plant]
     mass_scale = 1.0               # or a table: {little = 2.0, index_distal = 0.5}
     inertia_scale = "mass"         # "mass" (same as mass_scale), a number, or a table
+    com_shift = {}                 # m, body frame: {index_distal = [0.002, 0.0, 0.0], thumb = [...]}
     torque_limit = false           # saturate at the URDF's effort limits
     noise_q = 0.0                  # rad (standard deviation)
     noise_v = 0.0                  # rad/s
@@ -36,6 +45,7 @@ default). Every key, with its default::
     [simulation]
     duration = 20.0                # s
     control = "continuous"         # continuous | sampled
+    method = "imex"                # imex | scipy-radau (reference integrator, continuous control, slow)
     rate = 1000.0                  # Hz, sampled control
     dt = 1e-3                      # s, largest plant substep of sampled control
     tolerance = 7e-5               # local error tolerance of the adaptive step (see SimulationOptions)
@@ -47,7 +57,7 @@ default). Every key, with its default::
     jacobian_every = 5             # steps between refreshes of the law's Jacobian in q_dot
     position_jacobian_every = 20   # ... and in q
     reference_spacing = 0.02       # s, knots of the tabulated reference
-    output_rate = 500.0            # Hz, the uniform grid of the results
+    output_rate = 50.0             # Hz, the uniform grid of the results (and of the output files)
     noise_rate = 1000.0            # Hz, the grid the measurement noise is drawn on
     max_speed = 1e4                # rad/s: faster is a blow-up
     seed = 0
@@ -77,8 +87,10 @@ from typing import Any
 
 from .control import DEFAULT_GAMMA_INV, DEFAULT_KD, DEFAULT_LAMBDA
 from .control.base import check_gain
+from ._arrays import numbers
 from ._reading import expect_type, read_regular
 from .errors import ConfigError
+from .fingertips import PLAN_OPTIONS, plan_options
 from .planning import PaperScenario
 from .simulation import Disturbance, Perturbation, PlantOptions, SimulationOptions
 
@@ -89,7 +101,7 @@ else:  # pragma: no cover
 
 __all__ = ["GainsConfig", "SimulateConfig", "load_config", "to_toml", "CONTROLLERS", "MODELS", "PARAMS", "MAX_CONFIG_BYTES"]
 
-CONTROLLERS = ("adaptive", "computed-torque", "pd")
+CONTROLLERS = ("adaptive", "computed-torque", "pd", "adaptive-natural", "composite-gradient", "composite-natural")
 MODELS = ("nominal", "true")
 PARAMS = ("standard", "base")
 MAX_CONFIG_BYTES = 1_000_000
@@ -112,6 +124,11 @@ class GainsConfig:
     Gamma_inv: Any = DEFAULT_GAMMA_INV
     Kp: Any = None
     Kv: Any = None
+    gamma: Any = None  # natural law's rate; prior, filter and prediction gain: prosthand.identification
+    prior_density_scale: Any = None
+    filter_rate: Any = None
+    prediction_gain: Any = None
+    information_rate: Any = None
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -151,6 +168,7 @@ class SimulateConfig:
         times = {key: self.plan[key] for key in ("t0", "tf") if key in self.plan}
         if times:  # checked now (the digit tables need the hand: prosthand.experiment.build_plan)
             PaperScenario.from_dict(times)
+        plan_options(self.plan)  # kind, ik, limits
         if self.controller not in CONTROLLERS:
             raise ConfigError("controller", f"expected one of {', '.join(CONTROLLERS)}", self.controller)
         if self.model not in MODELS:
@@ -158,13 +176,14 @@ class SimulateConfig:
         if self.model == "true" and self.controller != "computed-torque":
             raise ConfigError("model", f"'true' applies to computed-torque only; the {self.controller} law "
                               + ("never reads the model's parameter values (it estimates them)"
-                                 if self.controller == "adaptive" else "has no model"), self.model)
+                                 if self.controller != "pd" else "has no model"), self.model)
         if self.params not in PARAMS:
             raise ConfigError("params", f"expected one of {', '.join(PARAMS)}", self.params)
 
     def with_options(self, **changes: Any) -> "SimulateConfig":
         """A copy with command-line overrides (None values are ignored): controller, model, params,
-        duration (s), seed, output_rate (Hz), mass_scale.
+        duration (s), seed, output_rate (Hz), mass_scale, plan_kind (``[plan] kind``: "paper",
+        "fingertip" or "joint-cubic").
 
         `mass_scale` replaces ``plant.mass_scale``: a number (every body), a mapping of digit or body
         names to numbers, or a sequence of those (the repeated ``--mass-scale``), merged: either one
@@ -178,7 +197,7 @@ class SimulateConfig:
         """
         given = {key: value for key, value in changes.items() if value is not None}
         unknown = [key for key in given if key not in ("controller", "model", "params", "duration", "seed",
-                                                       "output_rate", "mass_scale")]
+                                                       "output_rate", "mass_scale", "plan_kind")]
         if unknown:
             raise ConfigError(unknown[0], "is not an option of the simulation")
         # controller and model together: an override of one must not be checked against the other's old value
@@ -186,6 +205,8 @@ class SimulateConfig:
         simulation = {key: given[key] for key in ("duration", "seed", "output_rate") if key in given}
         if simulation:
             out = replace(out, simulation=replace(out.simulation, **simulation))
+        if "plan_kind" in given:
+            out = replace(out, plan={**out.plan, "kind": given["plan_kind"]})
         if "mass_scale" in given:
             out = replace(out, plant=replace(out.plant, perturbation=replace(
                 out.plant.perturbation, mass_scale=_merged_scales("plant.mass_scale", given["mass_scale"]))))
@@ -198,6 +219,7 @@ class SimulateConfig:
                 "gains": {f.name: getattr(self.gains, f.name) for f in fields(self.gains)},
                 "plan": dict(self.plan),
                 "plant": {"mass_scale": pert.mass_scale, "inertia_scale": pert.inertia_scale or "mass",
+                          "com_shift": {name: list(shift) for name, shift in pert.com_shift.items()},
                           "torque_limit": self.plant.torque_limit, "noise_q": self.plant.noise_q,
                           "noise_v": self.plant.noise_v,
                           "disturbance": {f.name: getattr(dist, f.name) for f in fields(dist)}},
@@ -257,11 +279,16 @@ def from_dict(data: Mapping[str, Any], *, source: str = "<dict>") -> SimulateCon
     top = _table("", data, ("controller", "model", "params", "gains", "plan", "plant", "simulation"))
     default = SimulateConfig()
     gains = GainsConfig(**_table("gains", top.get("gains", {}), tuple(f.name for f in fields(GainsConfig))))
-    plant_t = _table("plant", top.get("plant", {}), ("mass_scale", "inertia_scale", "torque_limit", "noise_q",
-                                                       "noise_v", "disturbance"))
+    plant_t = _table("plant", top.get("plant", {}), ("mass_scale", "inertia_scale", "com_shift", "torque_limit",
+                                                       "noise_q", "noise_v", "disturbance"))
     inertia = plant_t.get("inertia_scale", "mass")
+    shift = plant_t.get("com_shift", {})
+    if not isinstance(shift, Mapping):
+        raise ConfigError("plant.com_shift", "expected a table of digit or body names to [x, y, z], m", shift)
     pert = Perturbation(mass_scale=_scale("plant.mass_scale", plant_t.get("mass_scale", 1.0)),
-                        inertia_scale=None if inertia == "mass" else _scale("plant.inertia_scale", inertia))
+                        inertia_scale=None if inertia == "mass" else _scale("plant.inertia_scale", inertia),
+                        com_shift={str(k): tuple(float(x) for x in numbers(f"plant.com_shift.{k}", v, ConfigError))
+                                   for k, v in shift.items()})
     dist_t = _table("plant.disturbance", plant_t.get("disturbance", {}), tuple(f.name for f in fields(Disturbance)))
     torque_limit = plant_t.get("torque_limit", False)
     if not isinstance(torque_limit, bool):
@@ -313,7 +340,7 @@ def load_config(path: str | Path | None) -> SimulateConfig:
 
 # The TOML dump (``prosthand config --dump``) ------------------------------------------------------------
 _KEY_COMMENTS: dict[str, str] = {
-    "controller": "adaptive | computed-torque | pd",
+    "controller": "adaptive | computed-torque | pd | adaptive-natural | composite-gradient | composite-natural",
     "model": "computed torque's model: nominal (the URDF as given, the honest baseline) | true (the plant's)",
     "params": "the adaptive law's parameters: standard (Pinocchio, 10 per body) | base (closed form)",
     "gains.Lambda": "1/s, sliding-surface gain: a number or one per joint (info --json joint_names order)",
@@ -321,15 +348,26 @@ _KEY_COMMENTS: dict[str, str] = {
     "gains.Gamma_inv": "adaptation rate: a number, one per parameter, or a matrix",
     "gains.Kp": "computed torque 1/s^2 (unset: Lambda^2); PD N m/rad (unset: KD Lambda); number or per joint",
     "gains.Kv": "computed torque 1/s (unset: 2 Lambda); PD N m s/rad (unset: KD); number or per joint",
+    "gains.gamma": "natural laws' rate, 1/(N m rad) (unset: 1e4)",
+    "gains.prior_density_scale": "natural laws' prior: the URDF's geometry at this x its mean density (unset: 3)",
+    "gains.filter_rate": "composite laws: bandwidth of the torque and regressor filters, 1/s (unset: 5)",
+    "gains.prediction_gain": "composite laws: weight kappa of the prediction error, rad/s per N m (unset: 100)",
+    "gains.information_rate": "composite laws: rate of their information gain (unset: 5e-3; kappa x it ~ 1/s)",
+    "plan.kind": "paper (Table 1, planar digits) | fingertip (fingertip cubics by numerical IK, any hand) | "
+                 "joint-cubic; unset: paper where the hand has the paper's digits, else joint-cubic",
+    "plan.ik": "the paper plan's IK: closed-form | numerical (Pinocchio; the same plan on planar digits)",
+    "plan.limits": "report (the plan as given, limit excursions reported; default of the paper's plan) | "
+                   "respect (end points moved inside the joint limits; default of fingertip plans)",
     "plan.t0": "s, start of the plan",
     "plan.tf": "s, end of the plan",
-    "plan.start": "tip (X, Y) at t0 in the digit's plane, m",
+    "plan.start": "tip (X, Y) at t0 in the digit's plane, m (kind = fingertip: x, y, z in the root frame)",
     "plan.end": "tip (X, Y) at tf, m",
     "plan.phi_start": "tip orientation at t0 (3-link digits), rad (or phi_start_deg, deg)",
     "plan.phi_end": "tip orientation at tf, rad (or phi_end_deg, deg)",
     "plan.elbow": "up (beta <= 0) | down (beta >= 0)",
     "plant.mass_scale": "true masses / URDF's: a number, or a table {little = 3.0, little_distal = 0.5}",
     "plant.inertia_scale": "\"mass\" (same as mass_scale), a number, or a table",
+    "plant.com_shift": "m, centre-of-mass shift in the body frame: {} or {index_distal = [0.002, 0.0, 0.0]}",
     "plant.torque_limit": "saturate the torque at the URDF's effort limits",
     "plant.noise_q": "rad, standard deviation of the angle measurement noise",
     "plant.noise_v": "rad/s, standard deviation of the speed measurement noise",
@@ -340,6 +378,7 @@ _KEY_COMMENTS: dict[str, str] = {
     "simulation.duration": "s, simulated time from the plan's t0",
     "simulation.dt": "s, largest plant substep of sampled control",
     "simulation.control": "continuous | sampled",
+    "simulation.method": "imex | scipy-radau: the integrator of continuous control (scipy-radau: the slow reference)",
     "simulation.rate": "Hz, control rate of sampled control",
     "simulation.seed": "seed of the measurement-noise generator",
     "simulation.noise_rate": "Hz, the grid the measurement noise is drawn on (held in between)",
@@ -396,8 +435,11 @@ def _toml_plan(plan: Mapping[str, Any]) -> list[str]:
     prefix = "" if plan else "# "
     shown = plan if plan else PaperScenario.from_dict({}).to_dict()
     lines = ["[plan]  # " + ("the plan tracked" if plan else "empty: the paper's Table 1, shown commented out")]
-    lines += [prefix + line for line in _toml_keys("plan", {k: v for k, v in shown.items() if k in ("t0", "tf")})]
-    for digit, table in ((k, v) for k, v in shown.items() if k not in ("t0", "tf")):
+    scalars = ("t0", "tf") + PLAN_OPTIONS
+    if not plan:
+        lines += ["# " + line for line in _toml_keys("plan", {"kind": "paper", "ik": "closed-form", "limits": "report"})]
+    lines += [prefix + line for line in _toml_keys("plan", {k: v for k, v in shown.items() if k in scalars})]
+    for digit, table in ((k, v) for k, v in shown.items() if k not in scalars):
         lines += [f"{prefix}[plan.{_toml_key(digit)}]"]
         lines += [prefix + line for line in _toml_keys("plan", table)]
     return lines

@@ -34,7 +34,9 @@ from .control.adaptive import RegressorDynamics
 from .control.base import _positive
 from ._reading import expect_type
 from .errors import ChainError, ConfigError, InputError, URDFError
+from .identification import CONSISTENT_LAWS, build_law
 from .model import Hand, default_urdf_path
+from .fingertips import PLAN_OPTIONS, fingertip_plan, plan_options
 from .planning import PAPER, JointCubicPlan, JointPlan, PaperScenario, paper_plan
 from .simulation import SimulationOptions, SimulationResult, check_simulation, perturbed_hand, simulate
 
@@ -48,7 +50,7 @@ class Outcome:
 
     Attributes:
         result: The :class:`~prosthand.simulation.SimulationResult`.
-        plan: The joint plan tracked. scenario: "paper" or "joint-cubic".
+        plan: The joint plan tracked. scenario: "paper", "fingertip" or "joint-cubic".
         plant: The true (perturbed) model. controller: The law.
     """
 
@@ -60,7 +62,8 @@ class Outcome:
 
 
 def build_plan(hand: Hand, config: SimulateConfig) -> tuple[JointPlan, str]:
-    """The paper's task-space plan when the hand has the paper's digits, else a joint-space cubic.
+    """The paper's task-space plan when the hand has the paper's digits, else a joint-space cubic;
+    ``[plan] kind = "fingertip"``: a fingertip plan (:mod:`prosthand.fingertips`) on any hand.
 
     The joint-space cubic goes from 25 % to 75 % of every joint's range over the
     plan's [t0, tf] (inside the limits by construction); the plant starts at its start.
@@ -73,24 +76,38 @@ def build_plan(hand: Hand, config: SimulateConfig) -> tuple[JointPlan, str]:
         WorkspaceError: A target of the paper's plan out of reach.
     """
     _check_arguments(hand, config)
-    digits = [key for key in config.plan if key not in ("t0", "tf")]
+    kind, ik, limits = plan_options(config.plan)  # [plan] kind, ik, limits: prosthand.fingertips
+    table = {key: value for key, value in config.plan.items() if key not in PLAN_OPTIONS}
+    digits = [key for key in table if key not in ("t0", "tf")]
     unknown = [key for key in digits if key not in hand.digits]
     if unknown:  # before the tables are read: a typo is named as such, not as its missing keys
         raise ConfigError(f"plan.{unknown[0]}", f"unknown key; expected t0, tf or a digit of {hand.urdf_path} "
-                          f"({', '.join(hand.digits)})", unknown[0])
-    scenario = PaperScenario.from_dict(config.plan, base=PAPER) if config.plan else PAPER
-    if set(scenario.digits) <= set(hand.digits):
+                          f"({', '.join(hand.digits)}), or kind, ik, limits", unknown[0])
+    if kind == "fingertip":
+        return fingertip_plan(hand, config.plan), "fingertip"
+    scenario = PaperScenario.from_dict(table, base=PAPER) if table else PAPER
+    if kind != "joint-cubic" and set(scenario.digits) <= set(hand.digits):
         try:
-            return paper_plan(hand, scenario), "paper"
+            return paper_plan(hand, scenario, ik=ik, limits=limits), "paper"
         except ChainError:
-            if config.plan:
+            if table or kind == "paper":
                 raise
+    if kind == "paper":
+        raise ConfigError("plan.kind", f"{hand.urdf_path} lacks the paper's digits "
+                          f"({', '.join(d for d in PAPER.digits if d not in hand.digits)}); use kind = "
+                          "\"fingertip\" or \"joint-cubic\"", kind)
+    missing = [d for d in PAPER.digits if d not in hand.digits]
+    reason = (f"it lacks the paper's digit(s) {', '.join(missing)}" if missing
+              else "its digits are not planar chains")
+    options = [key for key in ("ik", "limits") if key in config.plan]
+    if options:  # not silently dropped: they would choose nothing here
+        raise ConfigError(f"plan.{options[0]}", f"chooses how the paper's plan is solved, and {hand.urdf_path} gets "
+                          f"a joint-space cubic instead ({reason}); set plan.kind = \"fingertip\" for a fingertip "
+                          "plan (numerical IK; limits = respect by default)", config.plan[options[0]])
     if digits:
-        missing = [d for d in PAPER.digits if d not in hand.digits]
-        reason = (f"it lacks the paper's digit(s) {', '.join(missing)}" if missing
-                  else "its digits are not planar chains")
         raise ConfigError(f"plan.{digits[0]}", f"digit targets need the paper's task-space plan, and {hand.urdf_path} "
-                          f"gets a joint-space cubic instead ({reason}), which takes only plan.t0 and plan.tf",
+                          f"gets a joint-space cubic instead ({reason}), which takes only plan.t0 and plan.tf; "
+                          "for fingertip targets (x, y, z in the hand's root frame) set plan.kind = \"fingertip\"",
                           digits[0])
     lo, hi = hand.lower, hand.upper
     return JointCubicPlan(hand.joint_names, lo + 0.25 * (hi - lo), lo + 0.75 * (hi - lo),
@@ -116,6 +133,8 @@ def build_controller(hand: Hand, config: SimulateConfig) -> Controller:
         return PDController(hand.nv, Kp=kp, Kd=g.Kv if g.Kv is not None else kd)
     if config.controller == "computed-torque":
         return ComputedTorqueController(hand, Lambda=g.Lambda, Kp=g.Kp, Kv=g.Kv)
+    if config.controller in CONSISTENT_LAWS:  # natural and composite laws: prosthand.identification
+        return build_law(hand, config)
     dynamics = _base_dynamics(hand) if config.params == "base" else hand
     gains = Gains.create(hand.nv, dynamics.n_parameters, Lambda=g.Lambda, KD=g.KD, Gamma_inv=g.Gamma_inv)
     return AdaptiveController(dynamics, gains)
@@ -216,7 +235,7 @@ def assemble(hand: Hand, config: SimulateConfig = SimulateConfig()) -> Experimen
     # gets the nominal URDF (the honest baseline) or, with model = "true", the perturbed plant.
     controller = build_controller(plant if config.model == "true" else hand, config)
     options = config.simulation
-    if scenario == "joint-cubic" and options.q0 is None:
+    if scenario in ("joint-cubic", "fingertip") and options.q0 is None:
         options = replace(options, q0=tuple(plan.sample(plan.t0)[0][0]))
     check_simulation(plant, controller, plan, options, config.plant)
     metadata = {"scenario": scenario, "params": config.params if config.controller == "adaptive" else None,

@@ -33,8 +33,8 @@ from ._arrays import batch
 from .dynamics.chain import PlanarChain
 from .errors import ChainError, InputError, WorkspaceError
 
-__all__ = ["ELBOWS", "DEFAULT_ELBOW", "forward", "joint_points", "forward_hand", "plane_to_hand", "inverse",
-           "jacobian", "jacobian_dot", "task_dimension", "task_jacobian", "task_jacobian_dot", "elbow_of",
+__all__ = ["ELBOWS", "DEFAULT_ELBOW", "forward", "joint_points", "forward_hand", "pose_to_hand", "plane_to_hand",
+           "inverse", "jacobian", "jacobian_dot", "task_dimension", "task_jacobian", "task_jacobian_dot", "elbow_of",
            "wrap"]
 
 ELBOWS = ("up", "down")
@@ -90,10 +90,23 @@ def forward_hand(chain: PlanarChain, q) -> tuple[np.ndarray, np.ndarray]:
         positions (N, 3), m, and rotations (N, 3, 3) (columns: the frame's axes in the hand frame).
     """
     q = batch("q", q, chain.n)
-    pose = forward(chain, q)
+    return pose_to_hand(chain, forward(chain, q))
+
+
+def pose_to_hand(chain: PlanarChain, pose) -> tuple[np.ndarray, np.ndarray]:
+    """The fingertip frame's placement in the hand (root) frame for in-plane poses.
+
+    Args:
+        chain: The chain.
+        pose: (N, 3) X, Y (m) in P_0 and the tip orientation phi (rad), as :func:`forward` gives them.
+
+    Returns:
+        positions (N, 3), m, and rotations (N, 3, 3) (columns: the frame's axes in the hand frame).
+    """
+    pose = batch("pose", pose, 3)
     positions = plane_to_hand(chain, pose[:, :2], float(np.sum(chain.axial_offsets)))
     c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
-    rz = np.zeros((q.shape[0], 3, 3))
+    rz = np.zeros((pose.shape[0], 3, 3))
     rz[:, 0, 0], rz[:, 0, 1], rz[:, 1, 0], rz[:, 1, 1], rz[:, 2, 2] = c, -s, s, c, 1.0
     return positions, chain.base_rotation @ rz @ chain.tip_rotation
 

@@ -32,6 +32,8 @@ __all__ = ["summary", "limit_report", "describe", "simulation_outputs", "estimat
            "write_simulation", "summary_bytes", "simulate_to_folder", "FolderRun", "SCENE_FPS", "scene_fps"]
 
 SCENE_FPS = 30.0  # the animation's frame rate, lowered for long runs to stay within the scene's frame limit
+ESTIMATES_RATE = 10.0  # Hz: estimates.csv's rows (the estimates at the output rate, in full, are in results.npz)
+ESTIMATES_DIGITS = 7  # significant digits in estimates.csv (float32's precision)
 
 
 def summary(result: SimulationResult, scenario: str, controller: str, params: str | None,
@@ -44,12 +46,12 @@ def summary(result: SimulationResult, scenario: str, controller: str, params: st
     (Python's and the packages'), seed, commit (of prosthand's git checkout, ``None`` outside one) and
     urdf ("" for the embedded hand, else its absolute path).
     ``model`` is computed torque's "nominal" or "true", ``None`` for laws that read no parameter value."""
-    metrics = result.metrics()
+    metrics = result.metrics(after=1.0)  # the JSON key says "after 1 s"
     meta = result.metadata
     return {"scenario": scenario, "controller": controller, "model": model, "params": params,
             "duration_s": float(result.t[-1] - result.t[0]), "wall_time_s": meta["wall_time_s"],
             "steps": meta["steps"],
-            "joints": [{"name": m.name, "digit": m.digit, "max_abs_err_after_1s_deg": m.max_abs_err_after_1s_deg,
+            "joints": [{"name": m.name, "digit": m.digit, "max_abs_err_after_1s_deg": m.max_abs_err_after_deg,
                         "settle_time_s": m.settle_time_s, "rms_err_deg": m.rms_err_deg,
                         "peak_torque_Nm": m.peak_torque_Nm} for m in metrics],
             "all_below_1deg_after_1s": result.all_below(bound_deg=ERROR_BOUND_DEG),
@@ -81,7 +83,7 @@ def describe(outcome: Outcome, hand: Hand, config: SimulateConfig) -> tuple[dict
 def simulation_outputs(hand: Hand, config: SimulateConfig, *, scene: bool = True) -> list[str]:
     """Every file name a run of `config` on `hand` may write (partial results of a fault included)."""
     names = ["results.npz", "results.csv"]
-    if config.controller == "adaptive":
+    if config.controller not in ("computed-torque", "pd"):  # every law with an internal state
         names += ["estimates.csv", "estimates.png"]
     for digit in hand.digits:
         names += [f"errors_{digit}.png", f"angles_{digit}.png"]
@@ -121,31 +123,43 @@ def scene_fps(duration: float) -> float:
 
 
 def write_simulation(folder: RunFolder, result: SimulationResult, info: dict[str, Any], estimates, hand: Hand, *,
-                     scene: bool = True) -> list[Path]:
+                     scene: bool = True, workers: int = 1) -> list[Path]:
     """Write every output file of a finished run into `folder` (each atomically, each recorded).
 
-    The results come first (``results.npz``, ``results.csv``, ``estimates.csv``), then the plots and
-    the scene; `info`'s ``outputs`` then lists every file, ``summary.json`` and the record included.
-    The caller writes ``summary.json`` and marks the run complete in one step:
-    ``folder.complete(summary_bytes(info))``.
+    The results (``results.npz``, ``results.csv``, ``estimates.csv`` at :data:`ESTIMATES_RATE` Hz with
+    :data:`ESTIMATES_DIGITS` significant digits), the plots and the scene; `info`'s ``outputs`` then
+    lists every file, ``summary.json`` and the record included. The caller writes ``summary.json``
+    and marks the run complete in one step: ``folder.complete(summary_bytes(info))``.
+
+    Args:
+        workers: Processes writing the files, this one included (default 1). With 2 or more,
+            forked helpers render plots (see ``workers`` of :func:`prosthand.plots.plot_all`: only
+            where forking is safe; the files are the same either way) while this process writes the
+            results and the scene, then its own share of the plots.
 
     Returns:
-        The paths written.
+        The paths written: the results, the plots, the scene.
     """
-    from .plots import plot_all
+    from .plots import start_plot_all
 
-    written = [folder.record(result.save(folder.path("results.npz"))),
-               folder.record(result.to_csv(folder.path("results.csv")))]
-    if result.state.size:
-        written.append(folder.record(result.estimates_to_csv(folder.path("estimates.csv"))))
-    for path in plot_all(result, folder.folder, estimates, hand=hand):
-        written.append(folder.record(path))
-    if scene and result.t.size > 1:
-        from .visualization import export_scene
+    rows = result.t.size
+    with_scene = scene and rows > 1
+    busy = (1.5 if with_scene else 0.0) + rows / 1000  # in error figures (~0.15 s): the scene, ~0.15 ms a row
+    with start_plot_all(result, folder.folder, estimates, hand=hand, workers=workers, here=True,
+                        busy=busy) as plots:
+        written = [folder.record(result.save(folder.path("results.npz"))),
+                   folder.record(result.to_csv(folder.path("results.csv")))]
+        if result.state.size:
+            written.append(folder.record(result.estimates_to_csv(folder.path("estimates.csv"), rate=ESTIMATES_RATE,
+                                                                 digits=ESTIMATES_DIGITS)))
+        if with_scene:
+            from .visualization import export_scene
 
-        fps = scene_fps(float(result.t[-1] - result.t[0]))
-        written.append(folder.record(export_scene(hand, folder.path("scene.html"), trajectory=(result.t, result.q),
-                                                  fps=fps)))
+            fps = scene_fps(float(result.t[-1] - result.t[0]))
+            scene_path = export_scene(hand, folder.path("scene.html"), trajectory=(result.t, result.q), fps=fps)
+        written += [folder.record(path) for path in plots.wait()]
+    if with_scene:
+        written.append(folder.record(scene_path))
     summary_path = folder.path("summary.json")
     info["outputs"] = [str(p) for p in [*written, summary_path, folder.folder / RECORD]]
     return written
@@ -175,7 +189,7 @@ class FolderRun:
 
 def simulate_to_folder(hand: Hand, config: SimulateConfig = SimulateConfig(), out: str | Path = "prosthand-out", *,
                        progress: Callable[[float], None] | None = None, scene: bool = True,
-                       report: Callable[[dict[str, Any], Any], None] | None = None) -> FolderRun:
+                       report: Callable[[dict[str, Any], Any], None] | None = None, workers: int = 1) -> FolderRun:
     """Run `config` on `hand` and write every output into the folder `out` (what ``prosthand simulate`` does).
 
     The run is assembled and checked first (:func:`~prosthand.experiment.assemble`: a bad name or
@@ -191,6 +205,8 @@ def simulate_to_folder(hand: Hand, config: SimulateConfig = SimulateConfig(), ou
         scene: Also write ``scene.html``.
         report: Called with ``(info, estimates)`` once the simulation is done, before the files
             are written (the command line prints its table there).
+        workers: Processes writing the files (see :func:`write_simulation`; default 1, this process
+            alone: a library does not fork its caller unasked; ``prosthand simulate`` uses 2).
 
     Raises:
         OutputError: The folder cannot be used (nothing in it changed then) or a file cannot be written.
@@ -207,7 +223,7 @@ def simulate_to_folder(hand: Hand, config: SimulateConfig = SimulateConfig(), ou
         info, estimates = describe(outcome, hand, config)
         if report is not None:
             report(info, estimates)
-        write_simulation(folder, outcome.result, info, estimates, hand, scene=scene)
+        write_simulation(folder, outcome.result, info, estimates, hand, scene=scene, workers=workers)
         folder.complete(summary_bytes(info))
     return FolderRun(outcome, info, estimates, folder.files)
 

@@ -23,6 +23,10 @@ references by inverse kinematics and differential kinematics (docs/model.md, Kin
 ``limit_report(hand)`` lists the joint-limit violations along the plan (joint,
 time interval, worst excess), never clamping anything.
 
+``paper_plan(hand, scenario, ik="numerical")`` solves the same cubics by Pinocchio IK, and
+``limits="respect"`` moves end points that leave the joint limits inside (both in
+:mod:`prosthand.fingertips`, which also plans fingertip cubics for any hand).
+
 The paper's scenario (Table 1, signs restored) is :data:`PAPER`;
 :meth:`PaperScenario.from_dict` builds one from a plain dict such as the
 ``[plan]`` table of a TOML configuration::
@@ -379,6 +383,20 @@ class JointPlan(abc.ABC):
         Before t0 and after tf the plan holds its end points with zero velocity and acceleration.
         """
 
+    def tabulate(self, t0: float | None = None, t_end: float | None = None, spacing: float = 0.02):
+        """The plan sampled once on knots `spacing` s apart over [t0, t_end] (default the plan's
+        [t0, tf]) and interpolated by quintic Hermite: a :class:`prosthand.simulation.ReferenceTable`,
+        whose ``table(t)`` gives (q_desired, q_dot_desired, q_ddot_desired), each (nq,), in about a
+        microsecond (``sample(t)`` solves the plan at every call), and ``table.sample(t)`` the
+        vectorised (N, nq) arrays. The simulator integrates against such a table.
+
+        Raises:
+            InputError: A bad span or spacing, or non-finite references (see ``ReferenceTable``).
+        """
+        from .simulation.reference import ReferenceTable  # lazily: simulation imports planning's users
+
+        return ReferenceTable(self, self.t0 if t0 is None else t0, self.tf if t_end is None else t_end, spacing)
+
     def limit_report(self, hand: Hand, samples: int = 2001) -> list[LimitViolation]:
         """The joint-limit violations along the plan, on `samples` times from t0 to tf.
 
@@ -540,15 +558,32 @@ class TaskSpacePlan(JointPlan):
         return out[0], out[1], out[2]
 
 
-def paper_plan(hand: Hand, scenario: PaperScenario = PAPER) -> TaskSpacePlan:
+def paper_plan(hand: Hand, scenario: PaperScenario = PAPER, *, ik: str = "closed-form",
+               limits: str = "report") -> TaskSpacePlan:
     """The joint references of `scenario` (default: the paper's Table 1) on `hand`.
+
+    Args:
+        ik: ``"closed-form"`` (eqs. 10-18, the default) or ``"numerical"`` (Pinocchio, see
+            :mod:`prosthand.fingertips`; equal to the closed form on planar digits).
+        limits: ``"report"`` (the default: the scenario as given, which on the paper's hand takes
+            little_dip beyond its limits; see :meth:`JointPlan.limit_report`) or ``"respect"``: the
+            end points that leave the limits moved inside, as little as the limits allow
+            (:func:`prosthand.fingertips.within_limits`).
 
     Raises:
         InputError: `hand` is not a Hand or `scenario` not a PaperScenario.
-        ConfigError: The scenario's digits do not match the hand's, or a task dimension is wrong.
+        ConfigError: The scenario's digits do not match the hand's, a task dimension is wrong, or an
+            unknown `ik` or `limits`.
         WorkspaceError: A target on the path is out of reach, or the path crosses a singular posture.
         ChainError: A digit is not a planar chain.
     """
     expect_type("hand", hand, Hand, "a prosthand.Hand (prosthand.load_hand())")
     expect_type("scenario", scenario, PaperScenario, "a PaperScenario (e.g. PaperScenario.from_dict(table))")
+    from . import fingertips  # it builds on this module
+
+    fingertips.plan_options({"ik": ik, "limits": limits})
+    if limits == "respect":
+        scenario = fingertips.within_limits(hand, scenario)[0]
+    if ik == "numerical":
+        return fingertips.numerical_paper_plan(hand, scenario, limits=limits)
     return TaskSpacePlan(hand, scenario)

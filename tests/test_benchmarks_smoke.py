@@ -93,7 +93,7 @@ def test_hand_written_loop_matches_the_adaptive_law(hand, rng, closed_loop_modul
     q, v = hand.random_configuration(rng), rng.standard_normal(hand.nv)
     pi_hat = law.dynamics.parameters() * rng.uniform(0.5, 2.0, law.dynamics.n_parameters)
     dx = loop(0.0, np.concatenate([q, v, pi_hat]))
-    tau, pi_dot = law.output(q, v, qd, qd_dot, qd_ddot, pi_hat)
+    tau, pi_dot = law.output(0.0, q, v, qd, qd_dot, qd_ddot, pi_hat)
     np.testing.assert_allclose(dx[:hand.nv], v, rtol=0, atol=0)
     np.testing.assert_allclose(dx[hand.nv:2 * hand.nv], hand.forward_dynamics(q, v, tau), rtol=1e-10, atol=1e-9)
     np.testing.assert_allclose(dx[2 * hand.nv:], pi_dot, rtol=1e-10, atol=1e-18)

@@ -44,7 +44,7 @@ def test_update_law_is_gamma_regressor_r(hand, rng):
     law = AdaptiveController(hand, Gains.create(hand.nv, hand.n_parameters, Gamma_inv=gamma))
     q, v, qd, qd_dot, qd_ddot = _state(hand, rng)
     pi_hat = rng.normal(scale=1e-3, size=hand.n_parameters)
-    _, s_dot = law.output(q, v, qd, qd_dot, qd_ddot, pi_hat)
+    _, s_dot = law.output(0.0, q, v, qd, qd_dot, qd_ddot, pi_hat)
     _, _, r, qr_dot, qr_ddot = tracking_errors(q, v, qd, qd_dot, qd_ddot, law.gains.Lambda)
     y = hand.slotine_li_regressor(q, v, qr_dot, qr_ddot)
     np.testing.assert_allclose(s_dot, gamma * (y.T @ r), rtol=1e-12, atol=1e-18)
@@ -55,7 +55,7 @@ def test_torque_jacobian_matches_central_differences(hand, rng):
     law = AdaptiveController(hand, Gains.create(hand.nv, hand.n_parameters))
     q, v, qd, qd_dot, qd_ddot = _state(hand, rng)
     pi_hat = rng.normal(scale=1e-3, size=hand.n_parameters)
-    tau, _, lin = law.linearize(q, v, qd, qd_dot, qd_ddot, pi_hat)
+    tau, _, lin = law.linearize(0.0, q, v, qd, qd_dot, qd_ddot, pi_hat)
     jq, jv = np.zeros((hand.nv, hand.nv)), np.zeros((hand.nv, hand.nv))
     for k in range(hand.nv):
         d = np.zeros(hand.nv)
@@ -65,7 +65,7 @@ def test_torque_jacobian_matches_central_differences(hand, rng):
     for got, want in ((lin.Tq, jq), (lin.Tv, jv)):
         np.testing.assert_allclose(got, want, atol=1e-5 * np.abs(want).max())
     # the velocity-only refresh the integrator does most steps: the same Tv, no Tq
-    tau_v, _, only_v = law.linearize(q, v, qd, qd_dot, qd_ddot, pi_hat, torque_jacobian="velocity")
+    tau_v, _, only_v = law.linearize(0.0, q, v, qd, qd_dot, qd_ddot, pi_hat, torque_jacobian="velocity")
     assert only_v.Tq is None
     np.testing.assert_array_equal(only_v.Tv, lin.Tv)
     np.testing.assert_array_equal(tau_v, tau)
@@ -132,7 +132,7 @@ def test_matrix_gain_must_be_symmetric_psd(hand):
 def test_checked_call_names_the_argument(hand):
     law = PDController(hand.nv)
     z = np.zeros(hand.nv)
-    with pytest.raises(InputError, match="qd_dot"):
+    with pytest.raises(InputError, match="q_dot_desired"):
         law(z, z, z, np.zeros(3), z)
 
 

@@ -323,7 +323,7 @@ def test_csv_header_quotes_names_with_commas_quotes_and_newlines(tmp_path):
     names = ["plain", "with,comma", 'with"quote', "with\nnewline"]
     rng = np.random.default_rng(3)
     n = 4
-    arrays = {k: rng.normal(size=(n, len(names))) for k in ("q", "v", "qd", "qd_dot", "tau")}
+    arrays = {k: rng.normal(size=(n, len(names))) for k in ("q", "v", "q_desired", "q_dot_desired", "tau")}
     result = SimulationResult(t=np.arange(n) * 0.1, state=np.zeros((n, 0)), joint_names=names,
                               digits={"d": (0, 1, 2, 3)}, state_names=[], **arrays)
     with open(result.to_csv(tmp_path / "r.csv"), newline="") as stream:

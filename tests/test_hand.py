@@ -419,17 +419,24 @@ def test_parser_agrees_with_yourdfpy(name, request):
 
 
 def test_geometry_models_hold_the_urdf_shapes(hand):
-    """Visual and collision models: the palm box and one cylinder per link, radius 0.010 m, length L."""
+    """Visual and collision models: the palm box and one cylinder per link, radius 0.010 m, length L; the
+    collision model also a 3 mm fingertip pad per digit, a sphere at the digit's tip frame."""
     import pinocchio as pin
 
     lengths = hand.link_lengths()
     for kind in ("visual", "collision"):
         geom = hand.geometry_model(kind)
         assert geom is hand.geometry_model(kind)  # built once
-        assert geom.ngeoms == 1 + hand.nv
+        pads = [obj for obj in geom.geometryObjects if hand.model.frames[obj.parentFrame].name.endswith("_tip")]
+        assert geom.ngeoms == 1 + hand.nv + len(pads)
+        assert len(pads) == (len(hand.digits) if kind == "collision" else 0)
         for obj in geom.geometryObjects:
             frame = hand.model.frames[obj.parentFrame].name
             if frame == "palm":
+                continue
+            if obj in pads:  # centred on the tip frame (placements are in the parent joint's frame)
+                assert type(obj.geometry).__name__ == "Sphere" and obj.geometry.radius == pytest.approx(0.003)
+                assert np.allclose(obj.placement.translation, hand.model.frames[obj.parentFrame].placement.translation)
                 continue
             assert obj.geometry.radius == pytest.approx(0.010)
             assert 2 * obj.geometry.halfLength == pytest.approx(lengths[frame])

@@ -379,7 +379,7 @@ class _LogOfQ(Controller):
     def __init__(self, nv: int, joint: int) -> None:
         self.nv, self.joint, self.state_names = nv, joint, []
 
-    def output(self, q, v, qd, qd_dot, qd_ddot, state):
+    def output(self, t, q, v, qd, qd_dot, qd_ddot, state):
         tau = 0.05 * (qd - q) + 0.01 * (qd_dot - v)
         tau[self.joint] += np.log(q[self.joint] - 1.0)
         return tau, state
@@ -401,13 +401,13 @@ def test_non_finite_torque_names_the_joint_and_its_values_without_numpy_warnings
     message = str(info.value)
     assert message.startswith("non-finite torque from the controller at t = 0 s, joint 'ring_pip' (")
     assert "tau[ring_pip] = nan N m" in message and "q[ring_pip] = 0.25 rad" in message
-    assert "qd[ring_pip] = " in message and info.value.joint == "ring_pip"
+    assert "q_desired[ring_pip] = " in message and info.value.joint == "ring_pip"
 
 
 class _SqrtBelow(_LogOfQ):
     """Finite where it starts (q = 0) but NaN just above: only its Jacobian in q sees it."""
 
-    def output(self, q, v, qd, qd_dot, qd_ddot, state):
+    def output(self, t, q, v, qd, qd_dot, qd_ddot, state):
         tau = 0.05 * (qd - q) + 0.01 * (qd_dot - v)
         tau[self.joint] += np.sqrt(-q[self.joint])
         return tau, state
@@ -479,7 +479,7 @@ def test_plan_with_non_finite_references(hand):
             qd[t > 0.5, 3] = np.inf
             return qd, qd, qd
 
-    with pytest.raises(InputError, match=r"plan: qd is inf at t = 0.52 s, column 3"):
+    with pytest.raises(InputError, match=r"plan: q_desired is inf at t = 0.52 s, column 3"):
         simulate(hand, PDController(hand.nv), Broken(), SimulationOptions(duration=1.0))
     wrong = JointCubicPlan(["a", "b"], [0.0, 0.0], [0.1, 0.1], 0.0, 1.0)
     with pytest.raises(InputError, match=r"plan: sample\(t\) must return three \(51, 14\) arrays"):

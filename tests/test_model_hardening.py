@@ -163,9 +163,9 @@ def test_one_joint_hand_runs_and_tracks_under_every_law(one_joint, controller, p
     config = SimulateConfig(controller=controller, params=params, plan={"tf": 1.0},
                             simulation=SimulationOptions(duration=1.0))
     result = run(one_joint, config).result
-    travel = float(np.ptp(result.qd))
+    travel = float(np.ptp(result.q_desired))
     assert result.t[-1] == 1.0 and travel == pytest.approx(0.5 * (one_joint.upper - one_joint.lower)[0])
-    assert np.max(np.abs(result.q - result.qd)) < 0.02 * travel
+    assert np.max(np.abs(result.q - result.q_desired)) < 0.02 * travel
     if controller == "adaptive":
         assert result.state.shape == (result.t.size, ClosedFormHand(one_joint).n_parameters if params == "base"
                                       else 10)

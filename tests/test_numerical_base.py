@@ -106,8 +106,8 @@ def test_same_closed_loop_under_the_mapped_gain(hand, paper_base, rng):
         q, v, _ = _state(hand, rng)
         qd, qd_dot, qd_ddot = _state(hand, rng)
         pi_num = rng.standard_normal(paper_base.n_parameters) * 1e-3
-        tau_num, rate_num = law_num.output(q, v, qd, qd_dot, qd_ddot, pi_num)
-        tau_cf, rate_cf = law_cf.output(q, v, qd, qd_dot, qd_ddot, t @ pi_num)
+        tau_num, rate_num = law_num.output(0.0, q, v, qd, qd_dot, qd_ddot, pi_num)
+        tau_cf, rate_cf = law_cf.output(0.0, q, v, qd, qd_dot, qd_ddot, t @ pi_num)
         np.testing.assert_allclose(tau_num, tau_cf, rtol=0, atol=1e-10 * np.abs(tau_cf).max())
         np.testing.assert_allclose(t @ rate_num, rate_cf, rtol=0, atol=1e-10 * np.abs(rate_cf).max())
 
@@ -126,4 +126,4 @@ def test_base_parameters_on_allegro_run(allegro, allegro_base):
     result = run(allegro, config).result
     assert result.t[-1] == 1.0 and result.state.shape == (result.t.size, allegro_base.rank)
     np.testing.assert_allclose(result.true_state, allegro_base.parameters(), rtol=1e-12)
-    assert np.max(np.abs(result.q - result.qd)) < np.deg2rad(5.0)
+    assert np.max(np.abs(result.q - result.q_desired)) < np.deg2rad(5.0)

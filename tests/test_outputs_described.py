@@ -116,13 +116,13 @@ def test_results_csv_names_its_run_and_its_columns(short_run, hand):
     table = np.loadtxt(out / "results.csv", delimiter=",", skiprows=3)
     res = SimulationResult.load(out / "results.npz")
     nv = hand.nv
-    for k, expected in enumerate((res.q, res.qd, res.v, res.qd_dot, res.qd - res.q, res.tau)):
+    for k, expected in enumerate((res.q, res.q_desired, res.v, res.q_dot_desired, res.q_desired - res.q, res.tau)):
         np.testing.assert_allclose(table[:, 1 + k * nv:1 + (k + 1) * nv], expected, rtol=1e-9, atol=1e-12)
 
 
 def _small_result(metadata: dict) -> SimulationResult:
     rng = np.random.default_rng(5)
-    arrays = {k: rng.normal(size=(3, 2)) for k in ("q", "v", "qd", "qd_dot", "tau")}
+    arrays = {k: rng.normal(size=(3, 2)) for k in ("q", "v", "q_desired", "q_dot_desired", "tau")}
     return SimulationResult(t=np.arange(3) * 0.1, state=rng.normal(size=(3, 2)), joint_names=["a", "b"],
                             digits={"d": (0, 1)}, state_names=["m_a", "m_b"], metadata=metadata, **arrays)
 
@@ -134,6 +134,24 @@ def test_estimates_csv_has_the_same_header_and_missing_keys_are_null(tmp_path):
                                                       "seed": 4, "commit": None, "urdf": None}
     assert lines[2] == "t_s,m_a,m_b"
     np.testing.assert_allclose(np.loadtxt(tmp_path / "e.csv", delimiter=",", skiprows=3)[:, 1:], result.state)
+
+
+def test_estimates_csv_at_a_lower_rate_keeps_every_kth_row_and_the_last(tmp_path):
+    rng = np.random.default_rng(5)
+    n = 23  # 0.1 s apart: 2.2 s
+    arrays = {k: np.zeros((n, 2)) for k in ("q", "v", "q_desired", "q_dot_desired", "tau")}
+    result = SimulationResult(t=np.arange(n) * 0.1, state=rng.normal(size=(n, 2)), joint_names=["a", "b"],
+                              digits={"d": (0, 1)}, state_names=["m_a", "m_b"], metadata={}, **arrays)
+    table = np.loadtxt(result.estimates_to_csv(tmp_path / "e.csv", rate=2.0, digits=7), delimiter=",", skiprows=3)
+    rows = [0, 5, 10, 15, 20, 22]
+    np.testing.assert_allclose(table[:, 0], result.t[rows], rtol=1e-12)
+    np.testing.assert_allclose(table[:, 1:], result.state[rows], rtol=5e-7)
+    assert not np.allclose(table[:, 1:], result.state[rows], rtol=1e-9)  # 7 digits, not 10
+    for key, value in (("rate", 0.0), ("rate", float("nan")), ("rate", True), ("digits", 0), ("digits", 18),
+                       ("digits", 2.5)):
+        with pytest.raises(InputError, match=key):
+            result.estimates_to_csv(tmp_path / "bad.csv", **{key: value})
+    assert not (tmp_path / "bad.csv").exists()
 
 
 def test_commit_is_null_without_git_and_never_fails_a_run(tmp_path):
@@ -156,7 +174,7 @@ def test_to_dataframe_has_the_csv_columns():
     result = _small_result({"seed": 1})
     frame = result.to_dataframe()
     assert list(frame.columns) == ["t_s"] + [f"{k}_{n}" for k in KINDS for n in ("a", "b")]
-    np.testing.assert_array_equal(frame["error_rad_b"].to_numpy(), result.qd[:, 1] - result.q[:, 1])
+    np.testing.assert_array_equal(frame["error_rad_b"].to_numpy(), result.q_desired[:, 1] - result.q[:, 1])
     assert frame.attrs["run"]["seed"] == 1
 
 

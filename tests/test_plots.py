@@ -136,7 +136,7 @@ def test_desired_drawn_under_the_actual_angle_and_limits_drawn(adaptive, hand):
     plot_angles(adaptive, "little", ax=ax, hand=hand)
     joint = adaptive.digits["little"][0]
     actual = next(l for l in ax.lines if np.array_equal(l.get_ydata(), np.degrees(adaptive.q[:, joint])))
-    desired = next(l for l in ax.lines if np.array_equal(l.get_ydata(), np.degrees(adaptive.qd[:, joint])))
+    desired = next(l for l in ax.lines if np.array_equal(l.get_ydata(), np.degrees(adaptive.q_desired[:, joint])))
     assert desired.get_linewidth() > actual.get_linewidth() and desired.get_zorder() < actual.get_zorder()
     assert desired.get_color() == actual.get_color()
     levels = {round(float(l.get_ydata()[0]), 6) for l in ax.lines if l.get_gid() == "limit"}
@@ -290,3 +290,25 @@ def test_a_job_that_fails_in_a_helper_process_is_run_again_here(tmp_path):
 
     with pytest.raises(ValueError, match="always"):
         run_jobs([broken, broken], [1.0, 1.0], workers=2)
+
+
+def test_a_busy_caller_takes_a_smaller_share(tmp_path):
+    """start_jobs(busy=...): the calling process, busy with other work first, renders fewer of the jobs."""
+    from prosthand.plots._workers import start_jobs
+
+    parent = os.getpid()
+
+    def job(k):
+        def write():
+            (tmp_path / f"{k}.{os.getpid()}").touch()
+            return k
+        return write
+
+    with start_jobs([job(k) for k in range(6)], [1.0] * 6, 2, here=True, busy=2.0) as batch:
+        done = batch.wait()
+    here = [k for k in range(6) if (tmp_path / f"{k}.{parent}").exists()]
+    assert sorted(p.name.split(".")[0] for p in tmp_path.iterdir()) == [str(k) for k in range(6)]  # each once
+    if can_fork():
+        assert len(here) == 2 and [done[k] for k in here] == here  # 2 + 2 busy here against 4 in the helper
+    else:
+        assert here == list(range(6))

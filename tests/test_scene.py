@@ -640,3 +640,18 @@ def test_robot_named_like_a_meshcat_node_is_renamed(tmp_path, mesh_urdf):
     cmds = commands(export_scene(prosthand.load_hand(tmp_path / "grid.urdf"), tmp_path / "grid.html"))
     assert {p.split("/")[1] for p in by_type(cmds, "set_object")} == {"Grid_robot"}
     assert by_type(cmds, "set_property")["/Grid"]["value"] is False  # meshcat's grid, still hidden
+
+
+def test_c_packed_messages_are_meshcats_own_bytes(hand):
+    """The scene's messages, packed by the msgpack library's C encoder, equal byte for byte what meshcat's
+    own umsgpack packing gives (geometry with typed arrays, transforms, and an animation)."""
+    from prosthand.visualization.meshcat_scene import load_visuals, pack, scene_commands
+
+    visuals = load_visuals(hand)
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-0.5, 0.5, (7, hand.nv))
+    commands, _ = scene_commands(hand, visuals, q, np.arange(7), (PAPER_ROD,), 30.0)
+    fast, reference = pack(commands), pack(commands, reference=True)
+    assert len(fast) == len(reference) == len(commands)
+    assert [umsgpack.unpackb(m) == umsgpack.unpackb(r) for m, r in zip(fast, reference)] == [True] * len(fast)
+    assert fast == reference

@@ -55,12 +55,27 @@ def test_default_run_reproduces_the_paper_and_writes_every_file(paper_run, hand)
                                                                                  ("little_dip", "upper")}
 
 
+def test_the_default_folder_is_small_and_its_estimates_are_the_npz_decimated(paper_run):
+    """The default run's folder stays under 5 MB; estimates.csv holds results.npz's estimates every 0.1 s
+    (and at the end), to 7 significant digits."""
+    info, out = paper_run
+    total = sum(p.stat().st_size for p in out.iterdir() if p.is_file())
+    assert total < 5e6, {p.name: p.stat().st_size for p in out.iterdir()}
+    res = SimulationResult.load(out / "results.npz")
+    assert res.t.size == 1001  # 50 Hz over 20 s, both ends
+    table = np.loadtxt(out / "estimates.csv", delimiter=",", skiprows=3)
+    rows = np.searchsorted(res.t, table[:, 0] - 1e-9)
+    np.testing.assert_allclose(np.diff(table[:, 0]), 0.1, rtol=1e-6)
+    assert table[-1, 0] == pytest.approx(res.t[-1]) and table.shape == (201, 1 + len(res.state_names))
+    np.testing.assert_allclose(table[:, 1:], res.state[rows], rtol=6e-7, atol=1e-30)
+
+
 def test_saved_results_reproduce_the_printed_metrics(paper_run):
     info, out = paper_run
     res = SimulationResult.load(out / "results.npz")
     by_name = {m.name: m for m in res.metrics()}
     for j in info["joints"]:
-        assert by_name[j["name"]].max_abs_err_after_1s_deg == pytest.approx(j["max_abs_err_after_1s_deg"])
+        assert by_name[j["name"]].max_abs_err_after_deg == pytest.approx(j["max_abs_err_after_1s_deg"])
     meta = res.metadata
     assert meta["seed"] == 0 and meta["urdf"] == "" and "pin" in meta["versions"]
     assert meta["config"]["gains"]["Gamma_inv"] == 3e-3
@@ -189,3 +204,11 @@ def test_a_run_shorter_than_one_second_gives_null_not_nan(capsys):
     info = json.loads(out, parse_constant=lambda c: pytest.fail(f"non-standard JSON constant {c}"))
     assert code == 0 and info["all_below_1deg_after_1s"] is None
     assert all(j["max_abs_err_after_1s_deg"] is None for j in info["joints"])
+
+
+def test_plan_option_selects_the_fingertip_plan(capsys):
+    code, out, err = _simulate(["--plan", "fingertip", "--no-files", "--duration", "1.5", "--json"], capsys)
+    assert code == 0, err
+    info = json.loads(out)
+    assert info["scenario"] == "fingertip" and info["config"]["plan"]["kind"] == "fingertip"
+    assert from_dict(info["config"]).plan["kind"] == "fingertip"  # the run's config says how to re-run it

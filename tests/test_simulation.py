@@ -37,7 +37,7 @@ def test_lyapunov_function_decreases_by_exactly_the_dissipation(hand, plan, back
     law = AdaptiveController(dyn, gains)
     res = simulate(hand, law, plan, SimulationOptions(duration=0.6, tolerance=1e-6, output_rate=20000.0))
     true = dyn.parameters()
-    e, e_dot = res.qd - res.q, res.qd_dot - res.v
+    e, e_dot = res.q_desired - res.q, res.q_dot_desired - res.v
     r = e_dot + gains.Lambda * e
     kinetic = np.array([0.5 * ri @ hand.mass_matrix(qi) @ ri for ri, qi in zip(r, res.q)])
     tilde = res.state - true
@@ -58,7 +58,7 @@ def test_update_law_matches_finite_differences_of_the_estimate(hand, plan):
         dt = res.t[k + stride] - res.t[k - stride]
         fd = (res.state[k + stride] - res.state[k - stride]) / dt
         ref = [x[0] for x in plan.sample(res.t[k])]
-        _, s_dot = law.output(res.q[k], res.v[k], *ref, res.state[k])
+        _, s_dot = law.output(res.t[k], res.q[k], res.v[k], *ref, res.state[k])
         np.testing.assert_allclose(fd, s_dot, rtol=2e-3, atol=2e-3 * np.abs(s_dot).max())
 
 
@@ -115,7 +115,7 @@ def test_paper_result_every_joint_below_one_degree_after_one_second(hand, params
     """The paper's claim, with pi_hat(0) = 0, also with the plant's masses halved and doubled (same gains)."""
     config = SimulateConfig(params=params).with_options(mass_scale=mass_scale)
     res = run(hand, config).result
-    worst = max(m.max_abs_err_after_1s_deg for m in res.metrics())
+    worst = max(m.max_abs_err_after_deg for m in res.metrics())
     assert worst < 1.0, worst
     assert res.t[-1] == pytest.approx(20.0)
 
@@ -123,7 +123,9 @@ def test_paper_result_every_joint_below_one_degree_after_one_second(hand, params
 def test_reference_gains_reproduce_reference_settle_times(hand):
     """docs/model.md, Gains: with Gamma^-1 = 1e-3 and the base regressor, errors stay below 1 deg after 0.45 s
     (thumb), 0.56 s (index, middle, ring) and 0.68 s (little); masses doubled leave the little PIP at 1.06 deg."""
-    config = SimulateConfig(params="base", gains=GainsConfig(Gamma_inv=1e-3)).with_options(duration=3.0)
+    # settle times are read on the output grid: 500 Hz, as docs/model.md measured them (the default 50 Hz reads 0.02 s steps)
+    config = SimulateConfig(params="base", gains=GainsConfig(Gamma_inv=1e-3)).with_options(duration=3.0,
+                                                                                            output_rate=500.0)
     settle = {}
     for m in run(hand, config).result.metrics():
         settle[m.digit] = max(settle.get(m.digit, 0.0), m.settle_time_s)
@@ -132,7 +134,7 @@ def test_reference_gains_reproduce_reference_settle_times(hand):
         assert settle[digit] == pytest.approx(value, abs=0.01), (digit, settle[digit])
     heavy = run(hand, config.with_options(mass_scale=2.0)).result.metrics()
     little_pip = next(m for m in heavy if m.name == "little_pip")
-    assert little_pip.max_abs_err_after_1s_deg == pytest.approx(1.06, abs=0.01)
+    assert little_pip.max_abs_err_after_deg == pytest.approx(1.06, abs=0.01)
 
 
 @pytest.mark.parametrize("lateral", [None, True])
@@ -190,7 +192,7 @@ class _Zero(Controller):
     def __init__(self, nv: int) -> None:
         self.nv, self.state_names = nv, []
 
-    def output(self, q, v, qd, qd_dot, qd_ddot, state):
+    def output(self, t, q, v, qd, qd_dot, qd_ddot, state):
         return np.zeros(self.nv), state
 
     def feedback_gains(self):
@@ -225,7 +227,7 @@ class _Exploding(Controller):
     def __init__(self, nv: int, joint: int) -> None:
         self.nv, self.joint, self.state_names, self.calls = nv, joint, [], 0
 
-    def output(self, q, v, qd, qd_dot, qd_ddot, state):
+    def output(self, t, q, v, qd, qd_dot, qd_ddot, state):
         self.calls += 1
         tau = 0.05 * (qd - q) + 0.01 * (qd_dot - v)
         if self.calls > 300:

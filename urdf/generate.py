@@ -13,6 +13,12 @@ link radius 0.010 m (paper); density 1160 kg/m^3 (hand segment, Dempster via
 Winter; chosen), centre of mass at L/2, solid-cylinder inertia about the centre
 of mass (chosen; the paper's eq. 40 is an inertia about the link's end).
 
+Contact geometry (chosen): each ``<digit>_tip`` link carries a massless fingertip pad, a
+sphere of radius ``PAD_RADIUS`` centred on the tip frame, as ``<collision>`` named
+``<digit>_pad`` (collision only: the scene of ``prosthand grasp`` draws the pads itself). The link cylinders (radius 10 mm) are fatter than
+the paper's rod (10 x 10 mm) and would penetrate it at the paper's final pose; the pads
+are the only geometry a contact simulation lets touch an object (``prosthand.contact``).
+
 Frames (ROS REP-103): every joint rotates about its local +z; every link lies
 along its local +x; the hand frame is the palm link's frame, gravity along -Z.
 
@@ -35,6 +41,7 @@ EFFORT = 0.5  # N m, per joint [chosen, plausible for a prosthetic digit]
 VELOCITY = 10.0  # rad/s, per joint [chosen]
 PALM_CENTRE = (-0.010, 0.030, 0.0)  # m, palm box centre in the hand frame [chosen]
 PALM_SIZE = (0.070, 0.084, 0.020)  # m [chosen]
+PAD_RADIUS = 0.003  # m, fingertip pad sphere at each tip frame: the hand's contact geometry [chosen]
 
 # name: (base xyz in the hand frame (m), base rpy (rad), [(joint, link, length m, lower deg, upper deg)])
 DIGITS = {
@@ -100,6 +107,18 @@ def cylinder_link(name: str, length: float) -> str:
 """
 
 
+def pad_link(digit: str) -> str:
+    """The massless ``<digit>_tip`` link: a sphere of radius PAD_RADIUS centred on the tip frame."""
+    geom = (f'<origin xyz="0 0 0" rpy="0 0 0"/>\n'
+            f'      <geometry><sphere radius="{num(PAD_RADIUS)}"/></geometry>')
+    return f"""  <link name="{digit}_tip">
+    <collision name="{digit}_pad">
+      {geom}
+    </collision>
+  </link>
+"""
+
+
 def revolute(name: str, parent: str, child: str, xyz, rpy, lower_deg: float, upper_deg: float) -> str:
     return f"""  <joint name="{name}" type="revolute">
     <parent link="{parent}"/>
@@ -151,7 +170,7 @@ def generate() -> str:
             parts.append(cylinder_link(link_name, length))
             parent, origin, origin_rpy = link_name, (length, 0.0, 0.0), (0.0, 0.0, 0.0)
         parts.append(fixed(f"{digit}_tip_joint", parent, f"{digit}_tip", origin))
-        parts.append(f'  <link name="{digit}_tip"/>\n')
+        parts.append(pad_link(digit))
     parts.append("</robot>\n")
     return "".join(parts)
 

@@ -69,7 +69,12 @@
     <child link="thumb_tip"/>
     <origin xyz="0.04 0 0" rpy="0 0 0"/>
   </joint>
-  <link name="thumb_tip"/>
+  <link name="thumb_tip">
+    <collision name="thumb_pad">
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.003"/></geometry>
+    </collision>
+  </link>
   <!-- index -->
   <joint name="index_mcp" type="revolute">
     <parent link="palm"/>
@@ -145,7 +150,12 @@
     <child link="index_tip"/>
     <origin xyz="0.03 0 0" rpy="0 0 0"/>
   </joint>
-  <link name="index_tip"/>
+  <link name="index_tip">
+    <collision name="index_pad">
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.003"/></geometry>
+    </collision>
+  </link>
   <!-- middle -->
   <joint name="middle_mcp" type="revolute">
     <parent link="palm"/>
@@ -221,7 +231,12 @@
     <child link="middle_tip"/>
     <origin xyz="0.03 0 0" rpy="0 0 0"/>
   </joint>
-  <link name="middle_tip"/>
+  <link name="middle_tip">
+    <collision name="middle_pad">
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.003"/></geometry>
+    </collision>
+  </link>
   <!-- ring -->
   <joint name="ring_mcp" type="revolute">
     <parent link="palm"/>
@@ -297,7 +312,12 @@
     <child link="ring_tip"/>
     <origin xyz="0.03 0 0" rpy="0 0 0"/>
   </joint>
-  <link name="ring_tip"/>
+  <link name="ring_tip">
+    <collision name="ring_pad">
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.003"/></geometry>
+    </collision>
+  </link>
   <!-- little -->
   <joint name="little_mcp" type="revolute">
     <parent link="palm"/>
@@ -373,5 +393,10 @@
     <child link="little_tip"/>
     <origin xyz="0.03 0 0" rpy="0 0 0"/>
   </joint>
-  <link name="little_tip"/>
+  <link name="little_tip">
+    <collision name="little_pad">
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.003"/></geometry>
+    </collision>
+  </link>
 </robot>

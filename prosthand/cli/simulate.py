@@ -26,11 +26,14 @@ import time
 from pathlib import Path
 
 from ..config import CONTROLLERS, MODELS, PARAMS, load_config
+from ..fingertips import PLAN_KINDS
 from ..experiment import run
 from ..model import load_hand
 from ..outputs import describe, simulate_to_folder
 from .._files import output_path
 from . import check_stop, natural_number, positive_number
+
+FILE_WORKERS = 2  # processes writing the output files: plots rendered in a forked helper meanwhile (where safe)
 
 
 def mass_scale(text: str) -> float | dict[str, float]:
@@ -64,9 +67,14 @@ def add_parser(sub) -> None:
                    help="adaptive law's parameters: Pinocchio's 10 per body, or the closed-form base set")
     p.add_argument("--duration", type=positive_number, default=None, metavar="S", help="simulated time, s (default 20)")
     p.add_argument("--output-rate", type=positive_number, default=None, metavar="HZ",
-                   help="rate of the results' uniform time grid, Hz (default 500; 100 makes files 5 times smaller; "
-                        "the peak torque is over every step either way)")
+                   help="rate of the results' uniform time grid, Hz (default 50: five samples per closed-loop time "
+                        "constant; 500 makes the files ten times larger; the peak torque is over every step either "
+                        "way)")
     p.add_argument("--config", metavar="FILE.toml", default=None, help="gains, plan, perturbations (see prosthand.config)")
+    p.add_argument("--plan", choices=PLAN_KINDS, default=None, dest="plan_kind",
+                   help="the plan: paper (Table 1, the paper's hand), fingertip (fingertip cubics by numerical IK, "
+                        "any hand with fingertip frames) or joint-cubic (default: paper on the paper's hand, else "
+                        "joint-cubic); replaces the configuration's [plan] kind")
     p.add_argument("--model", choices=MODELS, default=None,
                    help="computed torque's model: nominal, the URDF as given (default), or true, the perturbed "
                         "plant's")
@@ -136,7 +144,8 @@ def print_table(info: dict, estimates) -> None:
 def run_command(args: argparse.Namespace) -> int:
     config = load_config(args.config).with_options(controller=args.controller, model=args.model,
                                                    params=args.params, duration=args.duration, seed=args.seed,
-                                                   output_rate=args.output_rate, mass_scale=args.mass_scale)
+                                                   output_rate=args.output_rate, mass_scale=args.mass_scale,
+                                                   plan_kind=args.plan_kind)
     out = None if args.no_files else output_path(args.out, "--out")
     hand = load_hand(args.urdf, lenient_inertia=args.lenient_inertia)
     progress = _Progress(not (args.quiet or args.json))
@@ -154,7 +163,8 @@ def run_command(args: argparse.Namespace) -> int:
             info, estimates = describe(outcome, hand, config)
             report(info, estimates)
         else:
-            info = simulate_to_folder(hand, config, out, progress=progress, report=report).info
+            info = simulate_to_folder(hand, config, out, progress=progress, report=report,
+                                      workers=FILE_WORKERS).info
     finally:
         progress.close()
     if args.json:

@@ -1,7 +1,7 @@
 """The paper's adaptive law, eqs. 34-39, on any parameterisation of the dynamics.
 
-With e = qd - q, r = e_dot + Lambda e, qr_dot = qd_dot + Lambda e and
-qr_ddot = qd_ddot + Lambda e_dot (eqs. 34-35), the law is
+With e = q_desired - q, r = e_dot + Lambda e, qr_dot = q_dot_desired + Lambda e and
+qr_ddot = q_ddot_desired + Lambda e_dot (eqs. 34-35), the law is
 
     tau      = Y(q, q_dot, qr_dot, qr_ddot) pi_hat + K_D r          (eq. 38)
     pi_hat'  = Gamma^-1 Y^T r                                       (eq. 39, sign restored)
@@ -20,7 +20,7 @@ import numpy as np
 
 from .._arrays import vector
 from ..errors import ConfigError
-from .base import Controller, Gains, LinearPart, digit_groups, torque_jacobians
+from .base import Controller, Gains, LinearPart, central_differences, digit_groups, torque_jacobians
 
 __all__ = ["AdaptiveController", "RegressorDynamics"]
 
@@ -75,19 +75,19 @@ class AdaptiveController(Controller):
     def initial_state(self) -> np.ndarray:
         return self.pi0.copy()
 
-    def _regressor_and_r(self, q, v, qd, qd_dot, qd_ddot):
+    def _regressor_and_r(self, q, v, q_desired, q_dot_desired, q_ddot_desired):
         """Y(q, q_dot, qr_dot, qr_ddot) and r (tracking_errors() inlined: this is the closed loop's hot path,
-        with qr_dot = q_dot + r and qr_ddot = qd_ddot + Lambda e_dot)."""
+        with qr_dot = q_dot + r and qr_ddot = q_ddot_desired + Lambda e_dot)."""
         lam = self._Lambda
-        e_dot = qd_dot - v
-        r = e_dot + lam * (qd - q)
-        return self._regressor(q, v, r, qd_ddot + lam * e_dot), r
+        e_dot = q_dot_desired - v
+        r = e_dot + lam * (q_desired - q)
+        return self._regressor(q, v, r, q_ddot_desired + lam * e_dot), r
 
-    def output(self, q, v, qd, qd_dot, qd_ddot, state):
+    def output(self, t, q, v, q_desired, q_dot_desired, q_ddot_desired, state):
         lam = self._Lambda  # _regressor_and_r() inlined: one Python call less on the hot path
-        e_dot = qd_dot - v
-        r = e_dot + lam * (qd - q)
-        y = self._regressor(q, v, r, qd_ddot + lam * e_dot)
+        e_dot = q_dot_desired - v
+        r = e_dot + lam * (q_desired - q)
+        y = self._regressor(q, v, r, q_ddot_desired + lam * e_dot)
         return y @ state + self._KD * r, self._Gamma_inv * (r @ y) if self._diagonal_gain else self._gain(r @ y)
 
     def _gain(self, x: np.ndarray) -> np.ndarray:
@@ -97,22 +97,22 @@ class AdaptiveController(Controller):
             return gamma @ x
         return gamma * x if x.ndim == 1 else gamma[:, None] * x
 
-    def linearize(self, q, v, qd, qd_dot, qd_ddot, state, *, torque_jacobian=True):
+    def linearize(self, t, q, v, q_desired, q_dot_desired, q_ddot_desired, state, *, torque_jacobian=True):
         """Also the law's linear part, for the integrator's implicit stages.
 
         d tau/d(q, v) by digit-parallel finite differences: the estimate makes the
         loop stiffer than K_D alone, because tau contains M_hat(q) qr_ddot with
-        qr_ddot = qd_ddot + Lambda (qd_dot - q_dot), a velocity feedback Lambda M_hat
+        qr_ddot = q_ddot_desired + Lambda (q_dot_desired - q_dot), a velocity feedback Lambda M_hat
         whose estimated inertia M_hat can be hundreds of times the true one (the
         inertial parameters are poorly excited). d tau/d s = Y exactly; with Y frozen,
         s_dot ~ -Gamma^-1 Y^T (q_dot + Lambda q): the adaptation loop, whose rate
         Gamma^-1 |Y|^2 / K_D reaches thousands of 1/s while the errors are large.
         """
-        y, r = self._regressor_and_r(q, v, qd, qd_dot, qd_ddot)
+        y, r = self._regressor_and_r(q, v, q_desired, q_dot_desired, q_ddot_desired)
         tau = y @ state + self._KD * r
 
         def torque(q_, v_):
-            y_, r_ = self._regressor_and_r(q_, v_, qd, qd_dot, qd_ddot)
+            y_, r_ = self._regressor_and_r(q_, v_, q_desired, q_dot_desired, q_ddot_desired)
             return y_ @ state + self._KD * r_
 
         Tq, Tv = torque_jacobians(torque, q, v, tau, self._groups, positions=torque_jacobian != "velocity") \
@@ -120,3 +120,17 @@ class AdaptiveController(Controller):
         gy_t = self._gain(y.T)
         sv = -gy_t
         return tau, gy_t @ r, LinearPart(Tq=Tq, Tv=Tv, Ts=y, Sq=sv * self._Lambda, Sv=sv)
+
+    def jacobian(self, t, q, v, q_desired, q_dot_desired, q_ddot_desired, state):
+        """The full Jacobian (see ``Controller.jacobian``): d tau/d s = Y and d s_dot/d s = 0 exactly (the
+        law is affine in the estimate), the rest by central differences in q and v (4 nv regressor calls)."""
+        nv = self.nv
+        y, _ = self._regressor_and_r(q, v, q_desired, q_dot_desired, q_ddot_desired)
+
+        def law(x):
+            y_, r_ = self._regressor_and_r(x[:nv], x[nv:], q_desired, q_dot_desired, q_ddot_desired)
+            return np.concatenate([y_ @ state + self._KD * r_, self._gain(r_ @ y_)])
+
+        d = central_differences(law, np.concatenate([q, v]))
+        ns = state.size
+        return LinearPart(Tq=d[:nv, :nv], Tv=d[:nv, nv:], Ts=y, Sq=d[nv:, :nv], Sv=d[nv:, nv:], Ss=np.zeros((ns, ns)))

@@ -1,6 +1,6 @@
 """Computed torque (feedback linearisation, eq. 31) with known parameters: the ideal baseline.
 
-    tau = M(q) (qd_ddot + u) + N(q, q_dot),   u = Kv e_dot + Kp e,
+    tau = M(q) (q_ddot_desired + u) + N(q, q_dot),   u = Kv e_dot + Kp e,
 
 so that the error obeys e_ddot + Kv e_dot + Kp e = 0 exactly when the model is
 the plant (eqs. 30-33, with the signs the extraction lost restored). With
@@ -27,7 +27,7 @@ class InverseDynamics(Protocol):
 
 
 class ComputedTorqueController(Controller):
-    """tau = M (qd_ddot + Kv e_dot + Kp e) + C q_dot + g, with the given (known) model.
+    """tau = M (q_ddot_desired + Kv e_dot + Kp e) + C q_dot + g, with the given (known) model.
 
     Args:
         dynamics: The model believed to be the plant (e.g. the true ``Hand``).
@@ -56,6 +56,6 @@ class ComputedTorqueController(Controller):
         digits = getattr(dynamics, "digits", None) or {"all": tuple(range(self.nv))}
         self._groups = digit_groups(digits, self.nv)
 
-    def output(self, q, v, qd, qd_dot, qd_ddot, state):
-        a = qd_ddot + self.Kv * (qd_dot - v) + self.Kp * (qd - q)
+    def output(self, t, q, v, q_desired, q_dot_desired, q_ddot_desired, state):
+        a = q_ddot_desired + self.Kv * (q_dot_desired - v) + self.Kp * (q_desired - q)
         return self.dynamics.inverse_dynamics(q, v, a), state

@@ -17,7 +17,7 @@ __all__ = ["PDController"]
 
 
 class PDController(Controller):
-    """tau = Kp (qd - q) + Kd (qd_dot - q_dot).
+    """tau = Kp (q_desired - q) + Kd (q_dot_desired - q_dot).
 
     Args:
         nv: Number of joints.
@@ -38,8 +38,8 @@ class PDController(Controller):
         self.Kd = _positive("gains.Kd", Kd, nv)
         self.state_names = []
 
-    def output(self, q, v, qd, qd_dot, qd_ddot, state):
-        return self.Kp * (qd - q) + self.Kd * (qd_dot - v), state
+    def output(self, t, q, v, q_desired, q_dot_desired, q_ddot_desired, state):
+        return self.Kp * (q_desired - q) + self.Kd * (q_dot_desired - v), state
 
     def feedback_gains(self):
         return np.diag(self.Kp), np.diag(self.Kd)

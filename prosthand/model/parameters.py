@@ -37,6 +37,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 
 from ..errors import InputError
 
@@ -46,15 +47,18 @@ PARAMETER_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", 
 
 
 def pseudo_inertia(pi_body: np.ndarray) -> np.ndarray:
-    """The (4, 4) pseudo-inertia matrix of one body's ten parameters (layout above)."""
-    m, hx, hy, hz, ixx, ixy, iyy, ixz, iyz, izz = np.asarray(pi_body, dtype=float)
-    inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    sigma = 0.5 * np.trace(inertia) * np.eye(3) - inertia
-    j = np.empty((4, 4))
-    j[:3, :3] = sigma
-    j[:3, 3] = j[3, :3] = (hx, hy, hz)
-    j[3, 3] = m
-    return j
+    """The (4, 4) pseudo-inertia matrix of one body's ten parameters (layout above), kg m^2 / kg m / kg.
+
+    Pinocchio's ``PseudoInertia.FromDynamicParameters(pi).toMatrix()`` (the tests check it against
+    the formula above); non-finite entries come out non-finite, never raised.
+
+    Raises:
+        InputError: `pi_body` is not ten numbers.
+    """
+    body = np.asarray(pi_body, dtype=float)
+    if body.shape != (10,):
+        raise InputError("pi_body", f"expected the ten parameters of one body, got shape {body.shape}", pi_body)
+    return pin.PseudoInertia.FromDynamicParameters(body).toMatrix()
 
 
 @dataclass(frozen=True)

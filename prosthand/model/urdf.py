@@ -627,8 +627,10 @@ class _Reader:
         jtype = el.get("type")
         if jtype == "continuous":
             self.fail(where, "type 'continuous' is refused: Pinocchio represents it by (cos q, sin q), so the "
-                      "configuration would no longer be a vector of angles; write type=\"revolute\" with "
-                      "<limit lower=... upper=...> (e.g. -3.14159 and 3.14159) instead", jtype)
+                      "configuration would no longer be a vector of angles (nq = 2 coordinates for nv = 1 speed, "
+                      "which breaks q-space arithmetic: plans, tracking errors q - qd, limits and the regressor "
+                      "laws); write type=\"revolute\" with <limit lower=... upper=... effort=... velocity=...> "
+                      "(the real range, or -3.14159 and 3.14159) instead", jtype)
         if jtype in ("floating", "planar"):
             self.fail(where, f"type '{jtype}' is refused: prosthand models fixed-base hands, whose joints are "
                       "revolute, prismatic or fixed", jtype)

@@ -174,7 +174,7 @@ def plot_angles(result: SimulationResult, digit: str | None = None, path: PathAr
     _check_output(path, dpi)
     p = panels(ax, len(digits), 1, figsize=figsize, column=column, row_height=1.25, what="one per digit")
     axis = time_axis(result.t, scale)
-    q, qd = np.degrees(result.q), np.degrees(result.qd)
+    q, qd = np.degrees(result.q), np.degrees(result.q_desired)
     for row, name in enumerate(digits):
         a, joints = p.axes[row, 0], result.digits[name]
         colours = {}
@@ -496,7 +496,7 @@ class PendingPlots:
 def start_plot_all(result: SimulationResult, folder: str | os.PathLike[str],
                    estimates: tuple[list[str], np.ndarray, np.ndarray] | None, *, hand: Any = None,
                    limits: JointLimits | None = None, dpi: float | None = None, workers: int = 2,
-                   here: bool = False) -> PendingPlots:  # started in the background: a helper by definition
+                   here: bool = False, busy: float = 0.0) -> PendingPlots:  # started in the background: a helper by definition
     """Start rendering :func:`plot_all`'s files in a forked helper, so that this process can write other
     files meanwhile::
 
@@ -511,6 +511,8 @@ def start_plot_all(result: SimulationResult, folder: str | os.PathLike[str],
         result, folder, estimates, hand, limits, dpi: As for :func:`plot_all`.
         workers: Processes, this one included (default 2: one helper renders every file).
         here: This process also renders a share, in :meth:`PendingPlots.wait`.
+        busy: With `here`, the time this process spends on other work before it waits, in units of
+            one error figure's rendering (about 0.15 s): its share is that much smaller.
 
     Returns:
         The :class:`PendingPlots`; its ``wait()`` returns the paths.
@@ -526,12 +528,12 @@ def start_plot_all(result: SimulationResult, folder: str | os.PathLike[str],
     jobs: list[tuple[str, Callable[[], Figure], float]] = []  # file, figure, relative cost (~panels)
     for name in result.digits:
         jobs.append((f"errors_{name}.png", lambda name=name: plot_errors(result, name), 1.0))
-        jobs.append((f"angles_{name}.png", lambda name=name: plot_angles(result, name, limits=resolved), 1.0))
+        jobs.append((f"angles_{name}.png", lambda name=name: plot_angles(result, name, limits=resolved), 0.7))
     jobs.append(("torques.png", lambda: plot_torques(result, limits=resolved), 0.5 * len(result.digits)))
     if estimates is not None:
-        jobs.append(("estimates.png", lambda: plot_estimates(result, estimates), 0.7 * len(result.digits)))
+        jobs.append(("estimates.png", lambda: plot_estimates(result, estimates), 0.55 * len(result.digits)))
     targets = [figure_format(Path(folder) / file)[0] for file, _, _ in jobs]
     batch = start_jobs([lambda draw=draw, target=target: save_figure(draw(), target, dpi=dpi)
                         for (_, draw, _), target in zip(jobs, targets)], [cost for _, _, cost in jobs], workers,
-                       here=here)
+                       here=here, busy=busy)
     return PendingPlots(batch, targets)

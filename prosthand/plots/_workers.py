@@ -93,7 +93,8 @@ class Batch:
         self.close()
 
 
-def start_jobs(jobs: Sequence[Callable[[], T]], costs: Sequence[float], workers: int, *, here: bool = True) -> Batch:
+def start_jobs(jobs: Sequence[Callable[[], T]], costs: Sequence[float], workers: int, *, here: bool = True,
+               busy: float = 0.0) -> Batch:
     """Start `jobs` (each writes its files and returns a value) across `workers` processes.
 
     Args:
@@ -103,6 +104,8 @@ def start_jobs(jobs: Sequence[Callable[[], T]], costs: Sequence[float], workers:
         workers: Processes to use, the calling one included (1: all in this process, at ``wait``).
         here: The calling process takes a share (run by :meth:`Batch.wait`); ``False``: the helpers
             take them all, and this process is free until it waits (e.g. to write other files).
+        busy: With `here`, the cost (in the units of `costs`) of the other work this process does
+            before :meth:`Batch.wait`: its share is smaller by about that much.
 
     Returns:
         The :class:`Batch`; its :meth:`~Batch.wait` returns what :func:`run_jobs` does.
@@ -110,7 +113,7 @@ def start_jobs(jobs: Sequence[Callable[[], T]], costs: Sequence[float], workers:
     wanted = min(workers - 1, len(jobs) - 1 if here else len(jobs))  # helpers, each with a share
     if wanted < 1 or not can_fork():
         return Batch(jobs, list(range(len(jobs))), {})
-    shares = _share(costs, wanted + 1 if here else wanted)
+    shares = _share(costs, wanted + 1 if here else wanted, busy if here else 0.0)
     local, helper_shares = (shares[0], shares[1:]) if here else ([], shares)
     helpers: dict[int, list[int]] = {}
     batch = Batch(jobs, local, helpers)
@@ -140,10 +143,11 @@ def run_jobs(jobs: Sequence[Callable[[], T]], costs: Sequence[float], workers: i
         return batch.wait()
 
 
-def _share(costs: Sequence[float], n: int) -> list[list[int]]:
-    """Job indices in `n` groups of about equal total cost (largest first, each to the lightest group)."""
+def _share(costs: Sequence[float], n: int, head_start: float = 0.0) -> list[list[int]]:
+    """Job indices in `n` groups of about equal total cost (largest first, each to the lightest group), the
+    first group starting at `head_start`."""
     groups: list[list[int]] = [[] for _ in range(n)]
-    totals = [0.0] * n
+    totals = [float(head_start)] + [0.0] * (n - 1)
     for k in sorted(range(len(costs)), key=lambda k: -costs[k]):
         lightest = totals.index(min(totals))
         groups[lightest].append(k)

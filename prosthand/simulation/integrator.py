@@ -2,7 +2,7 @@
 
 Why: the closed loop is stiff. The adaptive law's damping K_D r acts on the
 distal links' tiny inertias (a pole near K_D / ZZ_3 ~ 2800 1/s), its model term
-M_hat(q) (qd_ddot + Lambda e_dot) is a velocity feedback Lambda M_hat whose
+M_hat(q) (q_ddot_desired + Lambda e_dot) is a velocity feedback Lambda M_hat whose
 estimated inertias grow to hundreds of times the true ones (the fastest pole
 reaches ~ -14600 1/s on the paper's scenario), and the adaptation loop itself,
 at a rate Gamma^-1 |Y|^2 / K_D, is stiff while the errors are large. The motion
@@ -13,7 +13,7 @@ part (``Controller.linearize``): tau ~ Tq q + Tv v + Ts s, s_dot ~ Sq q + Sv v
 (for the adaptive law, Tq and Tv by digit-parallel finite differences, Ts = Y,
 Sq, Sv = -Gamma^-1 Y^T (Lambda, 1)). With M_n = M(q_n)^-1 frozen over a step,
 d = x - x_n the deviation from the step's start and dd = d - x_d'(t_n) (t - t_n)
-the deviation in tracking-error coordinates, to first order (x_d = (qd, qd_dot),
+the deviation in tracking-error coordinates, to first order (x_d = (q_desired, q_dot_desired),
 the reference), split
 
     f_I(x, t) = [ v ;  M_n^-1 (Tq ddq + Tv ddv + Ts ds) ;  Sq ddq + Sv ddv ]   (implicit, affine)

@@ -2,12 +2,13 @@
 
 The controller never sees the plant's parameters: the simulator hands it only
 measurements. Perturbations scale each body's mass and rotational inertia about
-its centre of mass (the centre of mass stays where the URDF puts it), per body or
-per digit, and the plant can add a disturbance torque tau_dis(t), measurement
+its centre of mass and shift the centre of mass (in the body's frame, the rotational
+inertia about it unchanged), per body or per digit, and the plant can add a disturbance torque tau_dis(t), measurement
 noise and torque limits (actuator saturation at the URDF's ``effort``).
 
 Physical ranges, checked when the options are made (:class:`~prosthand.errors.ConfigError`
-naming the key): mass and inertia scales in [:data:`MIN_SCALE`, :data:`MAX_SCALE`];
+naming the key): mass and inertia scales in [:data:`MIN_SCALE`, :data:`MAX_SCALE`]; centre-of-mass
+shifts finite and within :data:`MAX_COM_SHIFT` m per axis (and the shifted body physically consistent);
 measurement noise finite, >= 0 and at most :data:`MAX_NOISE_Q` rad, :data:`MAX_NOISE_V`
 rad/s; disturbance torques finite, within :data:`MAX_DISTURBANCE` N m, its frequency
 within :data:`MAX_FREQUENCY` Hz. Beyond them a run is not a model of a hand any more,
@@ -28,7 +29,7 @@ from ..errors import ConfigError
 from ..model import Hand
 
 __all__ = ["Perturbation", "perturbed_hand", "Disturbance", "PlantOptions", "MIN_SCALE", "MAX_SCALE",
-           "MAX_NOISE_Q", "MAX_NOISE_V", "MAX_DISTURBANCE", "MAX_FREQUENCY"]
+           "MAX_COM_SHIFT", "MAX_NOISE_Q", "MAX_NOISE_V", "MAX_DISTURBANCE", "MAX_FREQUENCY"]
 
 Scale = float | Mapping[str, float]
 
@@ -36,6 +37,8 @@ MIN_SCALE, MAX_SCALE = 1e-6, 1e6
 """Range of a mass or inertia scale: a million times lighter or heavier than the URDF says is past any
 modelling error (a unit mistake, grams for kilograms, is 1e3), and keeps M(q) and its inverse far from
 overflow and from the round-off of the lighter bodies."""
+MAX_COM_SHIFT = 1.0
+"""Largest centre-of-mass shift per axis, m (a hand's links are 2 to 5 cm long: a metre is no modelling error)."""
 MAX_NOISE_Q = 10.0
 """Largest position-noise standard deviation, rad (more than a turn and a half is no measurement)."""
 MAX_NOISE_V = 1e4
@@ -54,14 +57,18 @@ def _check_range(key: str, value, low: float, high: float, what: str) -> None:
         raise ConfigError(key, f"{a[outside][0]:g} is outside [{low:g}, {high:g}] ({what})", value)
 
 
+def _check_names(hand: Hand, key: str, names) -> None:
+    unknown = [n for n in names if n not in hand.digits and n not in hand.body_names]
+    if unknown:
+        raise ConfigError(key, f"'{unknown[0]}' is neither a digit ({', '.join(hand.digits)}) nor a body "
+                          f"({', '.join(hand.body_names)})", unknown[0])
+
+
 def _scale_per_body(hand: Hand, key: str, scale: Scale) -> np.ndarray:
     """(nv,) factor per body from a number, or a mapping of digit or body names to numbers."""
     out = np.ones(hand.nv)
     if isinstance(scale, Mapping):
-        unknown = [n for n in scale if n not in hand.digits and n not in hand.body_names]
-        if unknown:
-            raise ConfigError(key, f"'{unknown[0]}' is neither a digit ({', '.join(hand.digits)}) nor a body "
-                              f"({', '.join(hand.body_names)})", unknown[0])
+        _check_names(hand, key, scale)
         for name, value in scale.items():  # digits first, then bodies: the more specific name wins
             if name in hand.digits:
                 out[list(hand.digits[name])] = numbers(f"{key}.{name}", value, ConfigError)
@@ -75,6 +82,16 @@ def _scale_per_body(hand: Hand, key: str, scale: Scale) -> np.ndarray:
     return out
 
 
+def _shift_per_body(hand: Hand, key: str, shift: Mapping[str, tuple[float, float, float]]) -> np.ndarray:
+    """(nv, 3) centre-of-mass shift per body, m, from digit or body names to (x, y, z) (a body's entry wins)."""
+    out = np.zeros((hand.nv, 3))
+    _check_names(hand, key, shift)
+    for name in sorted(shift, key=lambda n: n in hand.body_names):  # digits first, then bodies
+        rows = list(hand.digits[name]) if name in hand.digits else [hand.body_names.index(name)]
+        out[rows] = numbers(f"{key}.{name}", shift[name], ConfigError)
+    return out
+
+
 @dataclass(frozen=True)
 class Perturbation:
     """Scales applied to the true model's bodies.
@@ -84,14 +101,20 @@ class Perturbation:
             (a body's own entry wins over its digit's).
         inertia_scale: Same for the rotational inertia about the centre of mass;
             ``None`` means "as the mass" (a density change of the same shape).
+        com_shift: Digit/body name -> (x, y, z): shift of the body's centre of mass, m, in the body's
+            (joint) frame; the rotational inertia about the centre of mass is kept (a body's entry
+            wins over its digit's). Empty: none.
 
     Raises:
         ConfigError: A scale that is not a number in [MIN_SCALE, MAX_SCALE] (named ``plant.mass_scale``,
-            ``plant.mass_scale.<name>``, ...); the names are checked against a hand by :func:`perturbed_hand`.
+            ``plant.mass_scale.<name>``, ...), a shift that is not three finite numbers within
+            [-MAX_COM_SHIFT, MAX_COM_SHIFT] m (``plant.com_shift.<name>``); the names are checked
+            against a hand by :func:`perturbed_hand`.
     """
 
     mass_scale: Scale = 1.0
     inertia_scale: Scale | None = None
+    com_shift: Mapping[str, tuple[float, float, float]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for key in ("mass_scale", "inertia_scale"):
@@ -105,18 +128,29 @@ class Perturbation:
                     _check_range(f"plant.{key}.{name}", value, MIN_SCALE, MAX_SCALE, "a factor on the URDF's value")
             else:
                 _check_range(f"plant.{key}", scale, MIN_SCALE, MAX_SCALE, "a factor on the URDF's value")
+        if not isinstance(self.com_shift, Mapping):
+            raise ConfigError("plant.com_shift", "expected a table of digit or body names to [x, y, z] shifts, m, "
+                              f"got {self.com_shift!r}", self.com_shift)
+        for name, value in self.com_shift.items():
+            if not isinstance(name, str):
+                raise ConfigError("plant.com_shift", f"expected digit or body names, got {name!r}", name)
+            if numbers(f"plant.com_shift.{name}", value, ConfigError).shape != (3,):
+                raise ConfigError(f"plant.com_shift.{name}", f"expected [x, y, z] in m, got {value!r}", value)
+            _check_range(f"plant.com_shift.{name}", value, -MAX_COM_SHIFT, MAX_COM_SHIFT, "m, in the body's frame")
 
     @property
     def is_identity(self) -> bool:
-        return self.mass_scale == 1.0 and self.inertia_scale in (None, 1.0)
+        return self.mass_scale == 1.0 and self.inertia_scale in (None, 1.0) and not self.com_shift
 
 
 def perturbed_hand(hand: Hand, perturbation: Perturbation) -> Hand:
-    """A new :class:`Hand` whose bodies carry the scaled masses and inertias (same kinematics).
+    """A new :class:`Hand` whose bodies carry the scaled masses and inertias and the shifted centres of mass
+    (same kinematics).
 
     Raises:
         InputError: `hand` is not a Hand or `perturbation` not a Perturbation.
-        ConfigError: A scale names neither a digit nor a body of `hand`, or is out of range.
+        ConfigError: A scale or shift names neither a digit nor a body of `hand`, or is out of range, or a
+            shifted body is not physically consistent (named ``plant.com_shift.<body>``).
     """
     expect_type("hand", hand, Hand, "a prosthand.Hand (prosthand.load_hand())")
     expect_type("perturbation", perturbation, Perturbation, "a Perturbation")
@@ -125,12 +159,19 @@ def perturbed_hand(hand: Hand, perturbation: Perturbation) -> Hand:
     ms = _scale_per_body(hand, "plant.mass_scale", perturbation.mass_scale)
     inertia = perturbation.mass_scale if perturbation.inertia_scale is None else perturbation.inertia_scale
     js = _scale_per_body(hand, "plant.inertia_scale", inertia)
+    shift = _shift_per_body(hand, "plant.com_shift", perturbation.com_shift)
     pi = []
     for k in range(hand.nv):
         body = hand.model.inertias[k + 1]
-        scaled = pin.Inertia(body.mass * ms[k], np.array(body.lever), np.array(body.inertia) * js[k])
+        scaled = pin.Inertia(body.mass * ms[k], np.array(body.lever) + shift[k], np.array(body.inertia) * js[k])
         pi.append(scaled.toDynamicParameters())
-    return hand.with_parameters(np.concatenate(pi))
+    pi = np.concatenate(pi)
+    bad = [b for b in hand.check_parameters(pi) if not b.consistent]
+    if bad:  # a shift keeps the pseudo-inertia positive, unless round-off in a far-off body says otherwise
+        key = "plant.com_shift" if np.any(shift) else "plant.mass_scale"
+        raise ConfigError(f"{key}.{bad[0].body}", f"the perturbed body is not physically consistent "
+                          f"(pseudo-inertia eigenvalue {bad[0].min_eigenvalue:.3g})", bad[0].body)
+    return hand.with_parameters(pi, check=False)  # checked just above
 
 
 @dataclass(frozen=True)
@@ -172,7 +213,9 @@ class Disturbance:
 
 @dataclass(frozen=True)
 class PlantOptions:
-    """What the plant adds to the rigid-body dynamics.
+    """What the plant adds to the rigid-body dynamics: options, not a plant (the plant is the ``Hand``
+    given to ``simulate``, which takes these as ``plant_options=``; its old keyword ``plant=`` is
+    deprecated).
 
     Attributes:
         perturbation: Mass and inertia scales of the true model.

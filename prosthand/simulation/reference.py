@@ -3,13 +3,16 @@
 The adaptive-step integrator needs the reference at arbitrary times, two per
 step. Planning code (inverse kinematics, Jacobians) is vectorised over many
 times but costly per call, so the simulator samples the plan once on a uniform
-grid and interpolates each interval with the quintic that matches qd, qd_dot and
-qd_ddot at both ends (so the table reproduces the plan exactly at the knots, and
+grid and interpolates each interval with the quintic that matches q_desired,
+q_dot_desired and q_ddot_desired at both ends (so the table reproduces the plan exactly at the knots, and
 its first two derivatives are continuous everywhere). The interpolation error is
 bounded by dt^6 / 46080 max|qd^(6)|; on the paper's plan, at the default 20 ms
 spacing, the table is within 7e-15 rad, 2e-12 rad/s and 3e-10 rad/s^2 of the plan
 (a finer spacing amplifies the round-off in the plan's own derivatives: 2e-8 rad/s^2
 at 2 ms). The tests measure it against the plan itself.
+
+``plan.tabulate()`` (:meth:`prosthand.planning.JointPlan.tabulate`) makes one for a user's own
+loop: ``table(t)`` costs about a microsecond where ``plan.sample(t)`` costs milliseconds.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["ReferenceTable", "sample_checked"]
+__all__ = ["ReferenceTable", "sample_checked", "MAX_KNOTS"]
 
 # Quintic Hermite: p(s) = sum_k C[k] s^k with C = B @ [p0, v0 h, a0 h^2, p1, v1 h, a1 h^2]
 _B = np.array([
@@ -43,12 +46,13 @@ def sample_checked(plan, t: np.ndarray, nv: int | None = None) -> tuple[np.ndarr
     try:
         out = tuple(np.asarray(x, dtype=float) for x in plan.sample(t))
     except (TypeError, ValueError) as exc:
-        raise InputError("plan", f"sample(t) must return (qd, qd_dot, qd_ddot) arrays ({exc})") from None
+        raise InputError("plan", f"sample(t) must return (q_desired, q_dot_desired, q_ddot_desired) arrays "
+                         f"({exc})") from None
     n = out[0].shape[1] if out and out[0].ndim == 2 else -1
     if len(out) != 3 or any(x.shape != (t.size, n) for x in out) or (nv is not None and n != nv):
         raise InputError("plan", f"sample(t) must return three ({t.size}, {nv or 'nv'}) arrays for {t.size} times, "
                          f"got shapes {[x.shape for x in out]}")
-    for name, x in zip(("qd", "qd_dot", "qd_ddot"), out):
+    for name, x in zip(("q_desired", "q_dot_desired", "q_ddot_desired"), out):
         bad = ~np.isfinite(x)
         if bad.any():
             i, k = np.argwhere(bad)[0]
@@ -56,22 +60,48 @@ def sample_checked(plan, t: np.ndarray, nv: int | None = None) -> tuple[np.ndarr
     return out
 
 
+MAX_KNOTS = 2_000_000
+"""Most knots of a table (the simulator's ``MAX_STEPS``): 33 nv floats each."""
+
+
 class ReferenceTable:
     """`plan` sampled every `spacing` seconds over [t0, t_end], interpolated by quintic Hermite.
 
+    ``table(t)`` gives ``(q_desired, q_dot_desired, q_ddot_desired)`` at one time, each (nv,) (rad,
+    rad/s, rad/s^2), in about a microsecond; ``table.sample(t)`` the same for (N,) times as (N, nv)
+    arrays (it is a plan itself: ``t0``, ``tf``, ``sample``). Outside [t0, t_end] the table holds
+    its end polynomials' values at the ends (clamped), so build it over the whole span you
+    integrate. Exact at the knots, C2 everywhere; the error between knots is bounded by
+    spacing^6 / 46080 max|q_desired^(6)| (see the module docstring).
+
     Args:
-        plan: Anything with ``sample(t) -> (qd, qd_dot, qd_ddot)``, each (N, nv).
-        t0, t_end: Time span, s.
-        spacing: Knot spacing, s (rounded so that the knots divide the span).
+        plan: Anything with ``sample(t) -> (q_desired, q_dot_desired, q_ddot_desired)``, each (N, nv).
+        t0, t_end: Time span, s (t_end > t0).
+        spacing: Knot spacing, s (rounded down so that the knots divide the span).
         nv: The number of joints the plan must have (None: any).
 
+    Attributes:
+        t0, tf: The span, s. h: the knot spacing, s. n: the number of intervals.
+
     Raises:
-        InputError: The plan's references are not finite (N, nv) arrays (see :func:`sample_checked`).
+        InputError: A non-finite or empty span, a spacing that is not positive or makes more than
+            :data:`MAX_KNOTS` knots, or references that are not finite (N, nv) arrays (see
+            :func:`sample_checked`).
     """
 
     def __init__(self, plan, t0: float, t_end: float, spacing: float = 0.02, *, nv: int | None = None) -> None:
+        for key, value in (("t0", t0), ("t_end", t_end), ("spacing", spacing)):
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+                    or not np.isfinite(value):
+                raise InputError(key, f"expected a finite number of seconds, got {value!r}", value)
+        if not t_end > t0:
+            raise InputError("t_end", f"{t_end:g} s is not after t0 = {t0:g} s", t_end)
+        if not spacing > 0 or (t_end - t0) / spacing > MAX_KNOTS:
+            raise InputError("spacing", f"{spacing:g} s: expected a positive spacing making at most {MAX_KNOTS} "
+                             f"knots over {t_end - t0:g} s", spacing)
         n = max(1, int(np.ceil((t_end - t0) / spacing - 1e-9)))
         self.t0, self.h = float(t0), (t_end - t0) / n
+        self.tf = float(t_end)
         self.n = n
         t = t0 + self.h * np.arange(n + 1)
         p, v, a = sample_checked(plan, t, nv)
@@ -90,7 +120,7 @@ class ReferenceTable:
         self._nv = nv
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """qd, qd_dot, qd_ddot at time `t` (s), each (nv,). Clamped to the table's span."""
+        """q_desired, q_dot_desired, q_ddot_desired at time `t` (s), each (nv,). Clamped to the table's span."""
         x = (t - self.t0) / self.h
         i = min(max(int(x), 0), self.n - 1)
         s = min(max(x - i, 0.0), 1.0)

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from .._deprecation import renamed, renamed_keywords
 from ..errors import InputError
 from .._files import write_atomic
 from .._reading import read_npz
@@ -30,8 +31,8 @@ writes a few MB; ``prosthand simulate`` caps a run's result arrays at
 :data:`prosthand.simulation.simulator.MAX_ARRAY_BYTES`, 1 GiB, so anything it writes fits)."""
 MAX_RESULTS_INFLATED = 2 * MAX_RESULTS_BYTES
 """Budget on the arrays' uncompressed sizes in a results file, bytes (each and in total)."""
-_KEYS = ("t", "q", "v", "qd", "qd_dot", "tau", "state", "true_state", "tau_peak", "joint_names", "state_names",
-         "digits", "metadata")
+_KEYS = ("t", "q", "v", "q_desired", "q_dot_desired", "tau", "state", "true_state", "tau_peak", "joint_names",
+         "state_names", "digits", "metadata", "qd", "qd_dot")  # qd, qd_dot: the reference in earlier releases' files
 
 ERROR_BOUND_DEG = 1.0  # the paper's claim: every joint's error below 1 degree after convergence
 
@@ -42,18 +43,26 @@ class JointMetrics:
 
     Attributes:
         name, digit: Joint and digit names.
-        max_abs_err_after_1s_deg: max |e| over t >= t0 + 1 s, deg (``None`` for a shorter run).
-        settle_time_s: Time after t0 from which |e| stays below 1 deg (``None`` if it never does).
+        max_abs_err_after_deg: max |e| over t >= t0 + ``after_s``, deg (``None`` for a shorter run).
+        settle_time_s: Time after t0 from which |e| stays below the bound (1 deg) (``None`` if it never does).
         rms_err_deg: RMS of e over the whole run, deg.
         peak_torque_Nm: max |tau|, N m.
+        after_s: The time after t0 from which ``max_abs_err_after_deg`` is taken, s
+            (``SimulationResult.metrics(after=...)``, default 1 s).
+
+    ``max_abs_err_after_1s_deg`` is the deprecated name of ``max_abs_err_after_deg`` (it was the
+    error after ``after_s`` whatever that was).
     """
 
     name: str
     digit: str
-    max_abs_err_after_1s_deg: float | None
+    max_abs_err_after_deg: float | None
     settle_time_s: float | None
     rms_err_deg: float
     peak_torque_Nm: float
+    after_s: float = 1.0
+
+    max_abs_err_after_1s_deg = renamed("max_abs_err_after_1s_deg", "max_abs_err_after_deg", "JointMetrics")
 
 
 @dataclass(frozen=True)
@@ -63,7 +72,8 @@ class SimulationResult:
     Attributes:
         t: (N,) time, s.
         q, v: (N, nv) joint angles (rad) and speeds (rad/s) of the plant.
-        qd, qd_dot: (N, nv) the reference, rad and rad/s.
+        q_desired, q_dot_desired: (N, nv) the reference, rad and rad/s (``qd``, ``qd_dot``: their
+            deprecated names, read-only attributes and constructor keywords, with a DeprecationWarning).
         tau: (N, nv) commanded torque (after saturation, before the disturbance), N m.
         tau_peak: (nv,) largest |tau| over every integration step (not only the output grid,
             which a transient of a few ms falls between), N m; empty for old files.
@@ -76,8 +86,8 @@ class SimulationResult:
     t: np.ndarray
     q: np.ndarray
     v: np.ndarray
-    qd: np.ndarray
-    qd_dot: np.ndarray
+    q_desired: np.ndarray
+    q_dot_desired: np.ndarray
     tau: np.ndarray
     state: np.ndarray
     joint_names: list[str]
@@ -87,13 +97,17 @@ class SimulationResult:
     metadata: dict[str, Any] = field(default_factory=dict)
     tau_peak: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
+    qd = renamed("qd", "q_desired", "SimulationResult")
+    qd_dot = renamed("qd_dot", "q_dot_desired", "SimulationResult")
+
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray], plan, hand, controller, metadata: dict, *,
                     true_state=None, tau_peak=None) -> "SimulationResult":
         """Build from the simulator's histories (keys t, q, v, tau, state) and the plan."""
         t = arrays["t"]
-        qd, qd_dot, _ = plan.sample(t) if t.size else (np.zeros((0, hand.nv)),) * 3
-        return cls(t=t, q=arrays["q"], v=arrays["v"], qd=np.asarray(qd), qd_dot=np.asarray(qd_dot),
+        q_desired, q_dot_desired, _ = plan.sample(t) if t.size else (np.zeros((0, hand.nv)),) * 3
+        return cls(t=t, q=arrays["q"], v=arrays["v"], q_desired=np.asarray(q_desired),
+                   q_dot_desired=np.asarray(q_dot_desired),
                    tau=arrays["tau"], state=arrays["state"], joint_names=list(hand.joint_names),
                    digits=dict(hand.digits), state_names=list(controller.state_names),
                    true_state=np.zeros(0) if true_state is None else np.asarray(true_state, dtype=float),
@@ -102,8 +116,8 @@ class SimulationResult:
     # metrics --------------------------------------------------------------------------------------
     @property
     def error(self) -> np.ndarray:
-        """(N, nv) tracking error e = qd - q, rad."""
-        return self.qd - self.q
+        """(N, nv) tracking error e = q_desired - q, rad."""
+        return self.q_desired - self.q
 
     def digit_of(self, index: int) -> str:
         return next(d for d, idx in self.digits.items() if index in idx)
@@ -112,7 +126,8 @@ class SimulationResult:
         """Per-joint :class:`JointMetrics`, in digit order, on the output grid (peak torque over every step).
 
         Args:
-            after: The "after 1 s" of ``max_abs_err_after_1s_deg``, s after t0.
+            after: ``max_abs_err_after_deg`` is the largest error from t0 + `after` on, s (stored as
+                ``after_s``).
             bound_deg: The settle bound, deg.
         """
         err = np.degrees(np.abs(self.error))
@@ -129,23 +144,26 @@ class SimulationResult:
                 settle = None
             out.append(JointMetrics(
                 name=self.joint_names[i], digit=self.digit_of(i),
-                max_abs_err_after_1s_deg=float(err[late, i].max()) if late.any() else None,
+                max_abs_err_after_deg=float(err[late, i].max()) if late.any() else None,
                 settle_time_s=settle, rms_err_deg=float(np.sqrt(np.mean(err[:, i] ** 2))),
-                peak_torque_Nm=float(max(np.abs(self.tau[:, i]).max(), *self.tau_peak[i:i + 1]))))
+                peak_torque_Nm=float(max(np.abs(self.tau[:, i]).max(), *self.tau_peak[i:i + 1])),
+                after_s=float(after)))
         return out
 
     def all_below(self, *, after: float = 1.0, bound_deg: float = ERROR_BOUND_DEG) -> bool | None:
         """Every joint's |e| below `bound_deg` for t >= t0 + `after` (``None`` when the run is shorter)."""
-        worst = [m.max_abs_err_after_1s_deg for m in self.metrics(after=after, bound_deg=bound_deg)]
+        worst = [m.max_abs_err_after_deg for m in self.metrics(after=after, bound_deg=bound_deg)]
         return None if None in worst else all(w < bound_deg for w in worst)
 
     # files ----------------------------------------------------------------------------------------
     def save(self, path: str | Path) -> Path:
-        """Write the result as ``.npz`` (atomically). Keys: t, q, v, qd, qd_dot, tau, state, true_state,
-        joint_names, state_names, digits (JSON), metadata (JSON), urdf."""
+        """Write the result as ``.npz`` (atomically). Keys: t, q, v, q_desired, q_dot_desired, tau, state,
+        true_state, tau_peak, joint_names, state_names, digits (JSON), metadata (JSON), urdf. (Files of
+        earlier releases have ``qd``, ``qd_dot`` for the reference: :meth:`load` reads both.)"""
         buf = io.BytesIO()
         np.savez_compressed(
-            buf, t=self.t, q=self.q, v=self.v, qd=self.qd, qd_dot=self.qd_dot, tau=self.tau, state=self.state,
+            buf, t=self.t, q=self.q, v=self.v, q_desired=self.q_desired, q_dot_desired=self.q_dot_desired,
+            tau=self.tau, state=self.state,
             true_state=self.true_state, tau_peak=self.tau_peak, joint_names=np.array(self.joint_names),
             state_names=np.array(self.state_names, dtype=str),
             digits=np.array(json.dumps({d: list(i) for d, i in self.digits.items()})),
@@ -170,7 +188,9 @@ class SimulationResult:
         z = read_npz(path, _KEYS, max_bytes=MAX_RESULTS_BYTES, max_inflated=MAX_RESULTS_INFLATED, fail=bad,
                      what="results files")
         try:
-            return cls(t=z["t"], q=z["q"], v=z["v"], qd=z["qd"], qd_dot=z["qd_dot"], tau=z["tau"],
+            old = "q_desired" not in z  # a file of an earlier release: the reference under qd, qd_dot
+            return cls(t=z["t"], q=z["q"], v=z["v"], q_desired=z["qd" if old else "q_desired"],
+                       q_dot_desired=z["qd_dot" if old else "q_dot_desired"], tau=z["tau"],
                        state=z["state"], joint_names=[str(n) for n in z["joint_names"]],
                        digits={d: tuple(i) for d, i in json.loads(str(z["digits"])).items()},
                        state_names=[str(n) for n in z["state_names"]], true_state=z["true_state"],
@@ -238,17 +258,33 @@ class SimulationResult:
         columns, table = self._history_table()
         return _write_csv(path, columns, table, "time histories of one run", self.metadata)
 
-    def estimates_to_csv(self, path: str | Path) -> Path:
+    def estimates_to_csv(self, path: str | Path, *, rate: float | None = None, digits: int = 10) -> Path:
         """Write t (s) and the controller's internal state (parameter estimates, SI) as CSV (atomically).
 
         The same header as :meth:`to_csv` (two comment lines, the run's JSON on the second), then the
         columns ``t_s`` and ``state_names``.
 
+        Args:
+            path: The file.
+            rate: Rows per second, Hz: every k-th time of the result's grid with k the grid's rate over
+                `rate` rounded (at least 1), and always the last one; ``None``: every time. ``prosthand
+                simulate`` writes 10 Hz: 140 estimates at the grid's rate were most of an output folder,
+                and the full history is in ``results.npz``.
+            digits: Significant digits per number, 1 to 17 (7 is float32's precision).
+
         Returns:
             The path written.
+
+        Raises:
+            InputError: `rate` not a positive finite number, `digits` not an integer in [1, 17].
         """
-        return _write_csv(path, ["t_s"] + self.state_names, np.column_stack([self.t, self.state]),
-                          "the controller's state (parameter estimates, SI) over time", self.metadata)
+        rows = _every(self.t, rate)
+        if isinstance(digits, bool) or not isinstance(digits, (int, np.integer)) or not 1 <= digits <= 17:
+            raise InputError("digits", f"expected an integer from 1 to 17 (significant digits), got {digits!r}",
+                             digits)
+        return _write_csv(path, ["t_s"] + self.state_names, np.column_stack([self.t[rows], self.state[rows]]),
+                          "the controller's state (parameter estimates, SI) over time", self.metadata,
+                          fmt=f"%.{int(digits)}g")
 
     def to_dataframe(self):
         """The time histories as a ``pandas.DataFrame``: the columns of :meth:`to_csv`, one row per time.
@@ -274,11 +310,13 @@ class SimulationResult:
 
     def _history_table(self) -> tuple[list[str], np.ndarray]:
         """The columns of :meth:`to_csv` and their (N, 1 + 6 nv) values."""
-        quantities = (("q_rad", self.q), ("q_desired_rad", self.qd), ("q_dot_rad_s", self.v),
-                      ("q_dot_desired_rad_s", self.qd_dot), ("error_rad", self.error), ("tau_Nm", self.tau))
+        quantities = (("q_rad", self.q), ("q_desired_rad", self.q_desired), ("q_dot_rad_s", self.v),
+                      ("q_dot_desired_rad_s", self.q_dot_desired), ("error_rad", self.error), ("tau_Nm", self.tau))
         columns = ["t_s"] + [f"{kind}_{name}" for kind, _ in quantities for name in self.joint_names]
         return columns, np.column_stack([self.t, *(values for _, values in quantities)])
 
+
+SimulationResult.__init__ = renamed_keywords({"qd": "q_desired", "qd_dot": "q_dot_desired"})(SimulationResult.__init__)
 
 _RUN_KEYS = ("config", "versions", "seed", "commit", "urdf")  # what identifies a run, in summary.json too
 
@@ -288,11 +326,24 @@ def _run_description(metadata: dict[str, Any]) -> dict[str, Any]:
     return {key: metadata.get(key) for key in _RUN_KEYS}
 
 
+def _every(t: np.ndarray, rate: float | None) -> np.ndarray:
+    """Indices of the rows of the uniform grid `t` at about `rate` Hz (every k-th, the last one always)."""
+    if rate is None or t.size < 2:
+        return np.arange(t.size)
+    if isinstance(rate, bool) or not isinstance(rate, (int, float, np.integer, np.floating)) \
+            or not np.isfinite(rate) or rate <= 0:
+        raise InputError("rate", f"expected a positive number of rows per second (Hz), got {rate!r}", rate)
+    spacing = float(t[-1] - t[0]) / (t.size - 1)
+    k = max(1, int(round(1.0 / (rate * spacing)))) if spacing > 0 else 1
+    rows = np.arange(0, t.size, k)
+    return rows if rows[-1] == t.size - 1 else np.append(rows, t.size - 1)
+
+
 def _write_csv(path: str | Path, columns: list[str], table: np.ndarray, what: str,
-               metadata: dict[str, Any]) -> Path:
+               metadata: dict[str, Any], *, fmt: str = "%.10g") -> Path:
     """Two comment lines (what the file holds, the run as one line of JSON), a header row (names quoted by
     the csv module's rules, so that a joint name holding a comma, a quote or a line break stays one column)
-    and the numbers, ``%.10g``."""
+    and the numbers, in `fmt`."""
     header = io.StringIO()
     csv.writer(header, lineterminator="\n").writerow(columns)
     column_lines = header.getvalue().count("\n")  # more than 1 only for a name holding a line break
@@ -302,5 +353,5 @@ def _write_csv(path: str | Path, columns: list[str], table: np.ndarray, what: st
               f'delimiter=",", skiprows={2 + column_lines}) or pandas.read_csv(path, skiprows=2)\n')
     buf.write(f"# run: {run}\n")
     buf.write(header.getvalue())
-    np.savetxt(buf, table, fmt="%.10g", delimiter=",")
+    np.savetxt(buf, table, fmt=fmt, delimiter=",")
     return write_atomic(path, buf.getvalue().encode())

@@ -1,7 +1,9 @@
 """Closed-loop simulation: a controller tracking a joint plan on the Pinocchio plant.
 
 Continuous-time control (the default, as in the paper) integrates plant and
-controller state together with the IMEX scheme of :mod:`.integrator`. Sampled
+controller state together with the IMEX scheme of :mod:`.integrator` (or, with
+``method = "scipy-radau"``, scipy's Radau IIA on :class:`~.closed_loop.ClosedLoop` with tight
+tolerances: the slow reference the IMEX integrator is checked against). Sampled
 control evaluates the law at a fixed rate, holds the torque (zero-order hold),
 updates the controller state by its forward-Euler discretisation, and integrates
 the plant between samples with RK4 (with the torque held, the plant alone is not
@@ -38,15 +40,18 @@ import pinocchio as pin
 
 from .._arrays import numbers
 from ..control import Controller
+from ..control.base import checked_initial_state
+from .._deprecation import warn_renamed
 from .._reading import expect_type
 from ..errors import ConfigError, InputError, SimulationError
 from ..model import Hand
 from . import integrator as ars
+from .closed_loop import ClosedLoop
 from .plant import PlantOptions
 from .reference import ReferenceTable, sample_checked
 from .result import SimulationResult
 
-__all__ = ["SimulationOptions", "JointReference", "simulate", "check_simulation", "sampled_stability", "SampledControlWarning",
+__all__ = ["SimulationOptions", "METHODS", "RADAU_RTOL", "RADAU_ATOL", "JointReference", "simulate", "check_simulation", "sampled_stability", "SampledControlWarning",
            "MIN_DURATION", "MAX_DURATION", "MIN_TOLERANCE", "MIN_STEP", "MAX_STEPS", "MAX_ARRAY_BYTES",
            "MAX_INITIAL_ANGLE", "MAX_SPEED"]
 
@@ -73,6 +78,7 @@ stops), and where an angle's round-off is still 1e-13 rad."""
 MAX_SPEED = 1e8
 """Largest ``max_speed``, rad/s (1.6e7 turns per second: any faster joint is a blow-up)."""
 _OUTPUT_SAMPLES = 5e7  # most samples of the output or noise grids (before the memory estimate of each)
+_DEFAULT_PLANT = PlantOptions()
 
 
 class SampledControlWarning(UserWarning):
@@ -88,6 +94,13 @@ class JointReference(Protocol):
     def sample(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 
 
+METHODS = ("imex", "scipy-radau")
+"""The integrators of continuous control (``SimulationOptions.method``)."""
+RADAU_RTOL, RADAU_ATOL = 1e-9, 1e-11
+"""Tolerances of ``method = "scipy-radau"`` (relative; absolute, rad, rad/s and the state's units): far
+below the IMEX default's deviation from converged runs (0.0024 deg, 4e-5 rad)."""
+
+
 @dataclass(frozen=True)
 class SimulationOptions:
     """How to integrate.
@@ -97,10 +110,17 @@ class SimulationOptions:
             step, period, knot and sample counts are checked against the module's budgets.
         dt: Sampled control only: the largest plant substep (RK4) within a control period, s.
         control: ``"continuous"`` or ``"sampled"``.
+        method: The integrator of continuous control: ``"imex"`` (the default, :mod:`.integrator`) or
+            ``"scipy-radau"``: ``scipy.integrate.solve_ivp(method="Radau")`` on
+            :class:`~prosthand.simulation.ClosedLoop` with its analytic Jacobian, at :data:`RADAU_RTOL`
+            and :data:`RADAU_ATOL` (of the step options only initial_step and max_step apply; no
+            measurement noise, no fixed_step): a reference, about fifteen times slower, that the tests
+            cross-check the IMEX integrator against.
         rate: Control rate for sampled control, Hz.
         seed: Seed of the measurement-noise generator.
         noise_rate: Continuous control: the measurement noise is drawn on a grid at this
-            rate (Hz) and held in between (band-limited noise, independent of the steps).
+            rate (Hz) and interpolated in between by a C1 cubic (band-limited to about half this
+            rate, independent of the steps): a sensor sampled at this rate behind its anti-alias filter.
         q0: (nv,) initial joint angles, rad (default zeros, the paper's), |q0| <= MAX_INITIAL_ANGLE;
             v0: (nv,) rad/s, below max_speed.
         max_speed: A joint speed above this (rad/s) is a blow-up (at most MAX_SPEED).
@@ -126,12 +146,16 @@ class SimulationOptions:
         position_jacobian_every: Steps between refreshes of the torque Jacobian in q (on the
             paper's scenario a Jacobian in q from the first step alone gives the same accuracy).
         reference_spacing: Knot spacing of the tabulated reference, s.
-        output_rate: Rate of the uniform time grid the result is resampled on, Hz.
+        output_rate: Rate of the uniform time grid the result is resampled on, Hz (default 50: five
+            samples per closed-loop time constant 1/Lambda = 0.1 s, what the plots need; the peak
+            torque is taken over every step, not the grid; a finer grid costs memory and file size,
+            about 1 MB of output files per 10 Hz on the paper's 20 s).
     """
 
     duration: float = 20.0
     dt: float = 1e-3
     control: str = "continuous"
+    method: str = "imex"
     rate: float = 1000.0
     seed: int = 0
     noise_rate: float = 1000.0
@@ -148,7 +172,7 @@ class SimulationOptions:
     jacobian_every: int = 5
     position_jacobian_every: int = 20
     reference_spacing: float = 0.02
-    output_rate: float = 500.0
+    output_rate: float = 50.0
 
     def __post_init__(self) -> None:
         for key in ("duration", "dt", "rate", "max_speed", "tolerance", "velocity_scale", "initial_step",
@@ -162,6 +186,13 @@ class SimulationOptions:
         if self.control not in ("continuous", "sampled"):
             raise ConfigError("simulation.control", f"expected 'continuous' or 'sampled', got {self.control!r}",
                               self.control)
+        if self.method not in METHODS:
+            raise ConfigError("simulation.method", f"expected one of {', '.join(map(repr, METHODS))}, got "
+                              f"{self.method!r}", self.method)
+        if self.method == "scipy-radau" and (self.control != "continuous" or self.fixed_step is not None):
+            key, value = ("control", self.control) if self.control != "continuous" else ("fixed_step", self.fixed_step)
+            raise ConfigError(f"simulation.{key}", f"{value!r} is for the imex integrator; method 'scipy-radau' "
+                              "integrates continuous control with its own adaptive steps", value)
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
             raise ConfigError("simulation.seed", f"expected an integer >= 0, got {self.seed!r}", self.seed)
         for key in ("jacobian_every", "position_jacobian_every"):
@@ -259,6 +290,8 @@ class _Log:
         self.nv, self.ns = nv, ns
         self.rows: list[tuple] = []
         self.metadata: dict = {}
+        self.on_grid = False  # rows on the output grid already (no resampling)
+        self.tau_peak: np.ndarray | None = None  # (nv,) peak |tau| over steps not in the rows, N m
 
     def add(self, t, q, v, tau, state) -> None:
         self.rows.append((t, q, v, tau, state))
@@ -309,16 +342,19 @@ def resample(arrays: dict[str, np.ndarray], rate: float) -> dict[str, np.ndarray
 
 
 def simulate(plant_hand: Hand, controller: Controller, plan: JointReference,
-             options: SimulationOptions = SimulationOptions(), plant: PlantOptions = PlantOptions(), *,
-             progress: Callable[[float], None] | None = None, metadata: dict | None = None) -> SimulationResult:
+             options: SimulationOptions = SimulationOptions(), plant_options: PlantOptions = _DEFAULT_PLANT, *,
+             progress: Callable[[float], None] | None = None, metadata: dict | None = None,
+             plant: PlantOptions | None = None) -> SimulationResult:
     """Run `controller` on the plant `plant_hand` (already perturbed; the controller never sees it).
 
     Args:
         plant_hand: The true model (see :func:`~prosthand.simulation.plant.perturbed_hand`).
         controller: Any :class:`~prosthand.control.Controller`.
-        plan: The joint reference (``sample(t) -> qd, qd_dot, qd_ddot``, each (N, nv)).
-        options: Step, duration, control mode, seed, initial state.
-        plant: Disturbance, noise and torque limits.
+        plan: The joint reference (``sample(t) -> q_desired, q_dot_desired, q_ddot_desired``, each (N, nv)).
+        options: Step, duration, control mode, integrator, seed, initial state.
+        plant_options: Disturbance, noise and torque limits (:class:`PlantOptions`).
+        plant: Deprecated name of `plant_options` (a DeprecationWarning until the next release; giving both is
+            an InputError).
         progress: Called with the completed fraction (0..1) about a hundred times.
         metadata: Extra JSON-able entries stored with the result.
 
@@ -329,15 +365,23 @@ def simulate(plant_hand: Hand, controller: Controller, plan: JointReference,
 
     Raises:
         SimulationError: A non-finite state or a blow-up; ``partial`` holds the run so far.
-        ConfigError: Options over a budget for this hand (see the module docstring), or a controller
-            for another number of joints.
+        ConfigError: Options over a budget for this hand (see the module docstring), a controller
+            for another number of joints, or ``method = "scipy-radau"`` with measurement noise or without scipy.
         InputError: An argument of the wrong type, or a plan whose references are non-finite or of
             another shape.
     """
+    from ..plants import Plant  # lazily (prosthand.plants uses this package's results)
+
+    if isinstance(plant_hand, Plant):  # a plant object (MuJoCo's contact plant, ...): its own sampled loop
+        from ..plants.loop import simulate_plant
+
+        return simulate_plant(plant_hand, controller, plan, options, None if plant_options is _DEFAULT_PLANT
+                              else plant_options, progress=progress, metadata=metadata)
+    plant = _plant_options(plant_options, plant, "simulate")
     t0, q0, v0 = check_simulation(plant_hand, controller, plan, options, plant)
     nv = plant_hand.nv
     rng = np.random.default_rng(options.seed)
-    run = _sampled if options.control == "sampled" else _continuous
+    run = _sampled if options.control == "sampled" else _radau if options.method == "scipy-radau" else _continuous
     started = time.perf_counter()
     reference = ReferenceTable(plan, t0, t0 + options.duration, options.reference_spacing, nv=nv) \
         if options.control == "continuous" else plan
@@ -345,8 +389,8 @@ def simulate(plant_hand: Hand, controller: Controller, plan: JointReference,
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         log, steps, fault = run(plant_hand, controller, reference, options, plant, q0, v0, rng, t0, progress)
     wall = time.perf_counter() - started
-    meta = {"integrator": ars.NAME if options.control == "continuous" else
-            f"sampled control at {options.rate:g} Hz (zero-order hold), plant RK4",
+    meta = {"integrator": (ars.NAME if options.method == "imex" else _RADAU_NAME) if options.control == "continuous"
+            else f"sampled control at {options.rate:g} Hz (zero-order hold), plant RK4", "method": options.method,
             "dt": options.dt if options.control == "sampled" else None, "tolerance": options.tolerance,
             "duration": options.duration, "control": options.control, "rate": options.rate,
             "seed": options.seed, "steps": steps, "wall_time_s": wall, "controller": controller.name,
@@ -355,7 +399,9 @@ def simulate(plant_hand: Hand, controller: Controller, plan: JointReference,
     true_state = meta.pop("true_state", None)
     arrays = log.arrays()
     tau_peak = np.abs(arrays["tau"]).max(axis=0) if arrays["t"].size else None
-    if options.control == "continuous":
+    if log.tau_peak is not None:  # the steps' peak, where the log holds the output grid already
+        tau_peak = log.tau_peak if tau_peak is None else np.maximum(tau_peak, log.tau_peak)
+    if options.control == "continuous" and not log.on_grid:
         arrays = resample(arrays, options.output_rate)
     result = SimulationResult.from_arrays(arrays, reference, plant_hand, controller, meta, true_state=true_state,
                                           tau_peak=tau_peak)
@@ -367,8 +413,11 @@ def simulate(plant_hand: Hand, controller: Controller, plan: JointReference,
 
 def check_simulation(plant_hand: Hand, controller: Controller, plan: JointReference,
                      options: SimulationOptions = SimulationOptions(),
-                     plant: PlantOptions = PlantOptions()) -> tuple[float, np.ndarray, np.ndarray]:
+                     plant_options: PlantOptions = _DEFAULT_PLANT, *,
+                     plant: PlantOptions | None = None) -> tuple[float, np.ndarray, np.ndarray]:
     """Every check :func:`simulate` makes before it starts (arguments, sizes, initial state, memory budgets).
+
+    `plant` is the deprecated name of `plant_options` (as in :func:`simulate`).
 
     Returns:
         (t0, q0, v0): the plan's start time, s, and the initial state, (nv,) rad and rad/s.
@@ -379,15 +428,36 @@ def check_simulation(plant_hand: Hand, controller: Controller, plan: JointRefere
     expect_type("plant_hand", plant_hand, Hand, "a prosthand.Hand (the plant, e.g. prosthand.load_hand())")
     expect_type("controller", controller, Controller, "a prosthand.control.Controller")
     expect_type("options", options, SimulationOptions, "a SimulationOptions")
-    expect_type("plant", plant, PlantOptions, "a PlantOptions")
+    plant = _plant_options(plant_options, plant, "check_simulation", stacklevel=4)
+    expect_type("plant_options", plant, PlantOptions, "a PlantOptions")
+    if options.method == "scipy-radau" and options.control == "continuous" and (plant.noise_q or plant.noise_v):
+        raise ConfigError("simulation.method", "'scipy-radau' integrates a smooth closed loop: it takes no "
+                          f"measurement noise (plant.noise_q = {plant.noise_q:g}, noise_v = {plant.noise_v:g}); use "
+                          "'imex'", options.method)
+    if options.method == "scipy-radau" and options.control == "continuous":
+        try:
+            import scipy.integrate  # noqa: F401  (a dependency, imported only here: a broken install is one line)
+        except ImportError:
+            raise ConfigError("simulation.method", "'scipy-radau' needs scipy, which is not installed (pip install "
+                              "scipy); the default 'imex' needs nothing more", options.method) from None
     nv = plant_hand.nv
     if controller.nv != nv:
         raise ConfigError("controller", f"controls {controller.nv} joints, the plant has {nv}")
     t0 = _start_time(plan)
     q0, v0 = _initial("q0", options.q0, nv), _initial("v0", options.v0, nv)
-    ns = controller.initial_state().size
+    ns = checked_initial_state(controller).size
     _check_memory(options, nv, ns, noisy=plant.noise_q > 0 or plant.noise_v > 0)
     return t0, q0, v0
+
+
+def _plant_options(plant_options, plant, where: str, stacklevel: int = 4):
+    """`plant_options`, or the deprecated keyword `plant` (with a DeprecationWarning)."""
+    if plant is None:
+        return plant_options
+    if plant_options is not _DEFAULT_PLANT:
+        raise InputError("plant", f"{where}() got both plant_options and the deprecated plant; give plant_options")
+    warn_renamed("plant", "plant_options", f"{where}()", stacklevel=stacklevel)
+    return plant
 
 
 def _start_time(plan) -> float:
@@ -445,9 +515,10 @@ def _law_fault(tau: np.ndarray, accel: np.ndarray, t: float, names: list[str], q
     k = int(np.flatnonzero(bad_tau if bad_tau.any() else ~np.isfinite(accel))[0])
     what = "torque from the controller" if bad_tau.any() else "acceleration of the plant"
     context = ", ".join([_magnitudes("tau", names, tau, "N m", k), _magnitudes("q", names, q, "rad", k),
-                         _magnitudes("v", names, v, "rad/s", k), _magnitudes("qd", names, ref[0], "rad", k),
-                         _magnitudes("qd_dot", names, ref[1], "rad/s", k),
-                         _magnitudes("qd_ddot", names, ref[2], "rad/s^2", k)])
+                         _magnitudes("v", names, v, "rad/s", k),
+                         _magnitudes("q_desired", names, ref[0], "rad", k),
+                         _magnitudes("q_dot_desired", names, ref[1], "rad/s", k),
+                         _magnitudes("q_ddot_desired", names, ref[2], "rad/s^2", k)])
     if state.size:
         context += f", max |controller state| = {np.abs(state).max():.4g}"
     return f"non-finite {what} {when} t = {t:.6g} s, joint '{names[k]}' ({context})", t, names[k]
@@ -479,6 +550,30 @@ def _check(q: np.ndarray, v: np.ndarray, t: float, names: list[str], max_speed: 
             f"{max_speed:g} rad/s (reduce the step or the gains)", t, names[k])
 
 
+def _smooth_noise(samples: np.ndarray, t0: float, period: float) -> Callable[[float], tuple[np.ndarray, np.ndarray]]:
+    """Measurement noise n(t) = (n_q, n_v), each (nv,), from samples (cells, 2 nv) drawn every `period` s from t0,
+    interpolated by C1 cubic Hermite with Catmull-Rom slopes: smooth, band-limited to about the sampling
+    rate's half, and equal to the samples on the grid. Held piecewise constant, its jumps forced the
+    integrator to stop at every cell (about 20 000 steps on the paper's 20 s at 1 kHz); smooth, the steps
+    follow the closed loop."""
+    cells, nv = samples.shape[0], samples.shape[1] // 2
+    slopes = np.gradient(samples, axis=0) if cells > 1 else np.zeros_like(samples)
+
+    def noise_at(t: float) -> tuple[np.ndarray, np.ndarray]:
+        x = (t - t0) / period
+        i = min(max(int(x), 0), cells - 2) if cells > 1 else 0
+        if cells == 1:
+            n = samples[0]
+        else:
+            u = min(max(x - i, 0.0), 1.0)
+            u2, u3 = u * u, u * u * u
+            n = ((2 * u3 - 3 * u2 + 1) * samples[i] + (u3 - 2 * u2 + u) * slopes[i]
+                 + (3 * u2 - 2 * u3) * samples[i + 1] + (u3 - u2) * slopes[i + 1])
+        return n[:nv], n[nv:]
+
+    return noise_at
+
+
 def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options, plant, q, v, rng, t0, progress):
     model, data = hand.model, hand.model.createData()
     nv, t_end = hand.nv, t0 + options.duration
@@ -487,11 +582,12 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
     limit = hand.effort if plant.torque_limit else None
     eye, names = np.eye(nv), hand.joint_names
     noisy = plant.noise_q > 0 or plant.noise_v > 0
-    if noisy:  # drawn on a fixed grid, held in between: independent of the step sizes
+    if noisy:  # drawn on a fixed grid, interpolated smoothly in between: independent of the step sizes
         period = 1.0 / options.noise_rate
         cells = int(math.ceil(options.duration / period)) + 1
         noise_q = plant.noise_q * rng.standard_normal((cells, nv))
         noise_v = plant.noise_v * rng.standard_normal((cells, nv))
+        noise_at = _smooth_noise(np.hstack([noise_q, noise_v]), t0, period)
     atol_q, atol_v = options.tolerance, options.tolerance / options.velocity_scale
     rtol_v = options.velocity_rtol
     max_speed2 = options.max_speed ** 2
@@ -503,9 +599,9 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
 
     def linearize(mode):
         """controller.linearize at this step's start (qm, vm, ref1, s), asking for `mode`'s Jacobians."""
-        out = controller.linearize(qm, vm, *ref1, s, torque_jacobian=mode)
+        out = controller.linearize(t, qm, vm, *ref1, s, torque_jacobian=mode)
         if mode and out[2].Tv is None:  # a law written for a boolean torque_jacobian: ask for both
-            out = controller.linearize(qm, vm, *ref1, s, torque_jacobian=True)
+            out = controller.linearize(t, qm, vm, *ref1, s, torque_jacobian=True)
             if out[2].Tv is None:
                 raise ConfigError("controller", f"{type(controller).__name__}.linearize(torque_jacobian=True) "
                                   "returned no Tv (expected the (nv, nv) torque Jacobian in q_dot)")
@@ -521,10 +617,8 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
     n_q = n_v = 0.0
     while True:
         # Stage 1 at t: the law, the plant's acceleration and the frozen matrices of this step.
-        if noisy:  # the step stays inside one cell of the noise grid
-            cell = min(int((t - t0) / period + 1e-9), cells - 1)
-            n_q, n_v = noise_q[cell], noise_v[cell]
-            cell_end = t0 + (cell + 1) * period
+        if noisy:
+            n_q, n_v = noise_at(t)
         ref1 = ref(t)
         qm, vm = (q + n_q, v + n_v) if noisy else (q, v)  # what the controller measures
         tau, s_dot1, lin = linearize(True if pos_age >= options.position_jacobian_every else
@@ -554,7 +648,7 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
         BSq, BSv = Bs @ Sq, Bs @ Sv  # the state's coupling folded into (nv, nv) matrices once per step
         # The implicit part is the law's linearisation about this step's start (t, q, v, s) in the
         # tracking-error coordinates: f_I = J (x - x_n - (x_d(t') - x_d(t))), the feedback moving with
-        # the reference x_d = (qd, qd_dot), to first order f_I = J (x - x_n) + F (t' - t) with
+        # the reference x_d = (q_desired, q_dot_desired), to first order f_I = J (x - x_n) + F (t' - t) with
         # F = -J x_d'(t) (any F keeps the split f_E + f_I = f exact). Left explicit, the reference's
         # motion is a stiff forcing that lags the stages: the state sat off the slow manifold by O(h)
         # (a plant acceleration of tens of rad/s^2 where the motion has ~1), which bounded the step
@@ -565,7 +659,7 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
         Bs_se1 = Bs @ se1
         last_bad = None
         while True:  # attempt a step of size h (retried smaller on rejection)
-            h = min(h, t_end - t, cell_end - t) if noisy else min(h, t_end - t)
+            h = min(h, t_end - t)
             hg = h * g
             Fv, Fs = -(Bq @ ref1[1] + Bv @ ref1[2]), -(Sq @ ref1[1] + Sv @ ref1[2])  # (Bv may be fresh)
             K = Bq + hg * BSq  # with s eliminated: dv = solve (dv* + hg (K dq0 + Bs ds* + c G))
@@ -585,9 +679,12 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
             # Stage 2 (time t + g h)
             dq2, dv2, ds2, fi2, si2 = implicit(0.0, hg * fe1, hg * se1, hg * Bs_se1, hg)
             q2, v2, s2 = q + dq2, v + dv2, s + ds2
-            tau2, s_dot2 = controller.output(*((q2 + n_q, v2 + n_v) if noisy else (q2, v2)), *ref(t + hg), s2)
+            if noisy:
+                n_q2, n_v2 = noise_at(t + hg)
+            tau2, s_dot2 = controller.output(t + hg, *((q2 + n_q2, v2 + n_v2) if noisy else (q2, v2)), *ref(t + hg),
+                                             s2)
             if not math.isfinite(tau2 @ tau2) and not np.isfinite(tau2).all():  # for the report if the steps
-                qm2, vm2 = (q2 + n_q, v2 + n_v) if noisy else (q2, v2)  # underflow
+                qm2, vm2 = (q2 + n_q2, v2 + n_v2) if noisy else (q2, v2)  # underflow
                 last_bad = _law_fault(tau2, np.zeros(nv), t, names, qm2, vm2, ref(t + hg), s2, "just after")
             a2, _ = plant_accel(t + hg, q2, v2, tau2)
             fe2, se2 = a2 - fi2, s_dot2 - si2  # f_E = f - f_I at stage 2
@@ -647,6 +744,68 @@ def _continuous(hand: Hand, controller: Controller, ref: ReferenceTable, options
     return log, steps, None
 
 
+_RADAU_NAME = (f"scipy.integrate Radau IIA (order 5), rtol {RADAU_RTOL:g}, atol {RADAU_ATOL:g}, on ClosedLoop with "
+               "its Jacobian (Pinocchio's ABA derivatives and the law's), sparse LU")
+
+
+def _radau(hand: Hand, controller: Controller, ref: ReferenceTable, options, plant, q, v, rng, t0, progress):
+    """Continuous control by scipy's Radau on :class:`ClosedLoop`, step by step (``scipy.integrate.Radau``,
+    what ``solve_ivp(method="Radau")`` drives): the log holds the output grid (each step's dense output),
+    its ``tau_peak`` the peak over the accepted steps; progress, the speed check and the step budget after
+    each step, as in :func:`_continuous`.
+
+    The Jacobian is handed over as a sparse matrix (the digits decouple: 1.5 % of it is non-zero), so
+    that scipy factorises it by SuperLU: its dense LU goes through OpenBLAS, whose threads made a run 6 to
+    15 times slower on a loaded 2-core machine (the 168 x 168 iteration matrix of the paper's scenario)."""
+    from scipy.integrate import Radau
+    from scipy.sparse import csc_matrix
+
+    loop = ClosedLoop(hand, controller, ref, plant)
+    nv, t_end, names = hand.nv, t0 + options.duration, hand.joint_names
+    x0 = loop.x0(q, v)
+    log = _Log(nv, x0.size - 2 * nv)
+    log.on_grid = True
+    max_steps = min(MAX_STEPS, MAX_ARRAY_BYTES // _log_row_bytes(nv, x0.size - 2 * nv))
+    n = int(math.floor(options.duration * options.output_rate + 1e-9))
+    grid = t0 + np.arange(n + 1) / options.output_rate
+    if grid[-1] < t_end - 1e-12:
+        grid = np.append(grid, t_end)
+    solver = Radau(loop.rhs, t0, x0, t_end, jac=lambda t, x: csc_matrix(loop.jacobian(t, x)), rtol=RADAU_RTOL,
+                   atol=RADAU_ATOL, first_step=min(options.initial_step, options.duration), max_step=options.max_step)
+    log.add(t0, x0[:nv], x0[nv:2 * nv], loop.torque(t0, x0), x0[2 * nv:])
+    peak, k, steps, next_report, fault = np.abs(log.rows[0][3]), 1, 0, 0.01, None
+    while solver.status == "running":
+        message = solver.step()
+        if solver.status == "failed":
+            fault = (f"scipy's Radau stopped at t = {solver.t:.6g} s: {message}", solver.t, None)
+            break
+        steps += 1
+        t, x = solver.t, solver.y
+        peak = np.maximum(peak, np.abs(loop.torque(t, x)))
+        j = k + int(np.searchsorted(grid[k:], t, side="right"))
+        if j > k:
+            dense = solver.dense_output()
+            for tk, xk in zip(grid[k:j], dense(grid[k:j]).T):
+                log.add(tk, xk[:nv], xk[nv:2 * nv], loop.torque(tk, xk), xk[2 * nv:])
+            k = j
+        fault = _check(x[:nv], x[nv:2 * nv], t, names, options.max_speed, loop.torque(t, x))
+        if fault is None and steps > max_steps:
+            fault = (f"more than {max_steps} steps by t = {t:.6g} s (the step log's budget, or MAX_STEPS): "
+                     "scipy's Radau needs smaller steps than its tolerances allow over this duration", t, None)
+        if fault is not None:
+            break
+        if progress is not None and (t - t0) / options.duration >= next_report:
+            progress(min(1.0, (t - t0) / options.duration))
+            next_report = math.floor((t - t0) / options.duration * 100 + 1e-9) / 100 + 0.01
+    if fault is not None and solver.t > log.rows[-1][0]:  # a partial run ends at its last step, as imex's
+        log.add(solver.t, solver.y[:nv], solver.y[nv:2 * nv], loop.torque(solver.t, solver.y), solver.y[2 * nv:])
+    log.tau_peak = peak
+    log.metadata = {"rhs_evaluations": int(solver.nfev), "jacobians": int(solver.njev),
+                    "lu_decompositions": int(solver.nlu), "tolerance": None, "rtol": RADAU_RTOL,
+                    "atol": RADAU_ATOL}  # simulation.tolerance is imex's
+    return log, steps, fault
+
+
 def _sampled(hand: Hand, controller: Controller, plan, options, plant, q, v, rng, t0, progress):
     model, data = hand.model, hand.model.createData()
     nv, period = hand.nv, 1.0 / options.rate
@@ -666,14 +825,14 @@ def _sampled(hand: Hand, controller: Controller, plan, options, plant, q, v, rng
         if not warned and k % _STABILITY_EVERY == 0 and k < n_samples:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
-                sampled_stability(hand, controller, options.rate, q, v, tuple(r[k] for r in ref), s,
+                sampled_stability(hand, controller, options.rate, q, v, tuple(r[k] for r in ref), s, t=t_k[k],
                                   when="at the start" if k == 0 else f"at t = {t_k[k]:.3g} s")
             for w in caught:
                 warnings.warn(w.message, stacklevel=4)
             warned = bool(caught)
         qm = q + plant.noise_q * rng.standard_normal(nv) if plant.noise_q > 0 else q
         vm = v + plant.noise_v * rng.standard_normal(nv) if plant.noise_v > 0 else v
-        tau, s_dot = controller.output(qm, vm, ref[0][k], ref[1][k], ref[2][k], s)
+        tau, s_dot = controller.output(t_k[k], qm, vm, ref[0][k], ref[1][k], ref[2][k], s)
         fault = _law_fault(tau, np.zeros(nv), t_k[k], names, qm, vm, tuple(r[k] for r in ref), s)
         if fault is not None:
             return log, k, fault
@@ -710,7 +869,7 @@ def _sampled_radius(m_inv: np.ndarray, Tq: np.ndarray, Tv: np.ndarray, rate: flo
 
 def sampled_stability(hand: Hand, controller: Controller, rate: float, q: np.ndarray, v: np.ndarray,
                       reference: tuple[np.ndarray, np.ndarray, np.ndarray], state: np.ndarray, *,
-                      warn: bool = True, when: str = "at the start") -> float:
+                      warn: bool = True, when: str = "at the start", t: float = 0.0) -> float:
     """Spectral radius of the sampled feedback loop at `rate` (Hz), linearised at one state.
 
     The law's own linear part (``Controller.linearize``: for the adaptive law the
@@ -722,15 +881,16 @@ def sampled_stability(hand: Hand, controller: Controller, rate: float, q: np.nda
     with the rate the loop needs.
 
     Args:
-        q, v: (nv,) state, rad and rad/s. reference: qd, qd_dot, qd_ddot, each (nv,).
+        q, v: (nv,) state, rad and rad/s. reference: q_desired, q_dot_desired, q_ddot_desired, each (nv,).
         state: The law's internal state. when: Text for the warning ("at t = 1.2 s").
+        t: The time passed to the law, s.
 
     Returns:
         The spectral radius (``inf``, without a warning, when the law's linear part is not finite there).
     """
     expect_type("hand", hand, Hand, "a prosthand.Hand")
     expect_type("controller", controller, Controller, "a prosthand.control.Controller")
-    _, _, lin = controller.linearize(q, v, *reference, state)
+    _, _, lin = controller.linearize(t, q, v, *reference, state)
     if not (np.isfinite(lin.Tq).all() and np.isfinite(lin.Tv).all()):
         return math.inf  # no eigenvalues of that; the run reports the law's non-finite torque next
     m_inv = np.linalg.inv(hand.mass_matrix(q))

@@ -8,6 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 
 from .._arrays import vector
 from ..errors import InputError, URDFError
@@ -25,7 +26,8 @@ LIMIT_TOLERANCE = 1e-9  # rad or m: a q this far past a limit (round-off) is acc
 
 
 def export_scene(hand: Hand, path: str | os.PathLike[str], q=None, trajectory=None,
-                 objects: Sequence[SceneObject] | None = None, *, fps: float = 30.0) -> Path:
+                 objects: Sequence[SceneObject] | None = None, *, fps: float = 30.0,
+                 object_motion: dict | None = None) -> Path:
     """Write the hand (and objects) as one self-contained HTML file, static or animated.
 
     The file embeds meshcat's viewer script and the scene; it needs no server and no network
@@ -49,6 +51,10 @@ def export_scene(hand: Hand, path: str | os.PathLike[str], q=None, trajectory=No
         objects: Boxes and spheres (:mod:`prosthand.visualization.objects`) in the root frame.
             ``None``: the paper's rod (:data:`PAPER_ROD`) for the default hand, nothing otherwise.
         fps: Animation frames per second, 1/s, in (0, :data:`MAX_FPS`].
+        object_motion: With `trajectory`: object name -> ``(t, pose)``, t (M,) s increasing and pose
+            (M, 7) its centre (m) and quaternion (w, x, y, z) in the root frame (e.g. a grasped rod,
+            ``prosthand grasp``); the object moves with the animation (linear interpolation of the
+            centre, nearest sample of the orientation).
 
     Returns:
         The absolute path of the file written.
@@ -72,9 +78,39 @@ def export_scene(hand: Hand, path: str | os.PathLike[str], q=None, trajectory=No
         configurations, frame_numbers = _static_pose(hand, q)[None, :], None
     shown = _objects(hand, objects)
     visuals = load_visuals(hand)
-    commands, camera_target = scene_commands(hand, visuals, configurations, frame_numbers, shown, fps)
+    moving = _object_motion(object_motion, shown, frame_numbers, fps, trajectory)
+    commands, camera_target = scene_commands(hand, visuals, configurations, frame_numbers, shown, fps,
+                                             object_poses=moving)
     page = static_page(f"{hand.description.name} (prosthand)", pack(commands), camera_target)
     return write_atomic(path, page.encode("utf-8"))
+
+
+def _object_motion(motion, shown, frame_numbers, fps: float, trajectory) -> dict[str, np.ndarray] | None:
+    """Object name -> (F, 4, 4) placements at the animation's frames, from ``(t, pose)`` tracks."""
+    if not motion:
+        return None
+    if frame_numbers is None:
+        raise InputError("object_motion", "a moving object needs a trajectory (an animation)", motion)
+    names = {item.name for item in shown}
+    start = float(np.asarray(trajectory[0], dtype=float)[0])
+    times = start + np.asarray(frame_numbers) / fps
+    out = {}
+    for name, track in motion.items():
+        if name not in names:
+            raise InputError("object_motion", f"no object named '{name}' in the scene ({', '.join(sorted(names))})",
+                             name)
+        t, pose = (np.asarray(x, dtype=float) for x in track)
+        if t.ndim != 1 or pose.shape != (t.size, 7) or not (np.isfinite(t).all() and np.isfinite(pose).all()) \
+                or np.any(np.diff(t) <= 0):
+            raise InputError("object_motion", f"'{name}': expected increasing times (M,) and finite poses (M, 7)", name)
+        placements = np.tile(np.eye(4), (times.size, 1, 1))
+        placements[:, :3, 3] = np.column_stack([np.interp(times, t, pose[:, j]) for j in range(3)])
+        nearest = np.clip(np.searchsorted(t, times), 0, t.size - 1)
+        for f, k in enumerate(nearest):
+            w, x, y, z = pose[k, 3:]
+            placements[f, :3, :3] = pin.Quaternion(w, x, y, z).normalized().matrix()
+        out[name] = placements
+    return out
 
 
 def _check_fps(fps) -> float:

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import meshcat.geometry as mg
+import msgpack
 import numpy as np
 import pinocchio as pin
 import umsgpack
@@ -247,18 +248,23 @@ def _animation(paths: tuple[str, ...], poses: np.ndarray, frame_numbers: np.ndar
                fps: float) -> Animation:
     """meshcat animation of the visuals `moving`, poses (F, V, 4, 4) at frame numbers (F,)."""
     animation = Animation(default_framerate=fps)
-    frames = frame_numbers.tolist()
     for v in moving:
-        positions = poses[:, v, :3, 3].tolist()
-        quaternions = [pin.Quaternion(rotation).coeffs().tolist() for rotation in poses[:, v, :3, :3]]  # x y z w
-        tracks = {"position": AnimationTrack("position", "vector3", frames, positions),
-                  "quaternion": AnimationTrack("quaternion", "quaternion", frames, quaternions)}
-        animation.clips[_tree(paths[v])] = AnimationClip(tracks, fps=fps)
+        animation.clips[_tree(paths[v])] = _clip(poses[:, v], frame_numbers, fps)
     return animation
 
 
+def _clip(poses: np.ndarray, frame_numbers: np.ndarray, fps: float) -> AnimationClip:
+    """The animation clip of one node whose placements (F, 4, 4) are keyed at frame numbers (F,)."""
+    frames = frame_numbers.tolist()
+    quaternions = [pin.Quaternion(rotation).coeffs().tolist() for rotation in poses[:, :3, :3]]  # x y z w
+    tracks = {"position": AnimationTrack("position", "vector3", frames, poses[:, :3, 3].tolist()),
+              "quaternion": AnimationTrack("quaternion", "quaternion", frames, quaternions)}
+    return AnimationClip(tracks, fps=fps)
+
+
 def scene_commands(hand: Hand, visuals: HandVisuals, configurations: np.ndarray, frame_numbers: np.ndarray | None,
-                   objects: tuple[SceneObject, ...], fps: float) -> tuple[list, list[float]]:
+                   objects: tuple[SceneObject, ...], fps: float, *,
+                   object_poses: dict[str, np.ndarray] | None = None) -> tuple[list, list[float]]:
     """All meshcat commands of a scene.
 
     Args:
@@ -267,8 +273,10 @@ def scene_commands(hand: Hand, visuals: HandVisuals, configurations: np.ndarray,
         configurations: (F, nq) joint positions to show, rad (F = 1 for a static pose).
         frame_numbers: (F,) animation frame of each configuration (time in s times `fps`), or
             ``None`` for a static pose.
-        objects: Static objects.
+        objects: The objects (at their own placement when not moving).
         fps: Animation frames per second, 1/s.
+        object_poses: Object name -> (F, 4, 4) its placement at each frame (a moving object, e.g. a
+            grasped rod); only with `frame_numbers`.
 
     Returns:
         meshcat command objects, in the order the viewer must apply them, and the camera's
@@ -290,12 +298,29 @@ def scene_commands(hand: Hand, visuals: HandVisuals, configurations: np.ndarray,
     commands += camera
     if frame_numbers is not None:
         moving = [v for v, joint in enumerate(visuals.joints) if joint != 0]
-        commands.append(SetAnimation(_animation(visuals.paths, poses, frame_numbers, moving, fps),
-                                     play=True, repetitions=1))
+        animation = _animation(visuals.paths, poses, frame_numbers, moving, fps)
+        for name, placements in (object_poses or {}).items():
+            animation.clips[_tree(f"/objects/{name}")] = _clip(placements, frame_numbers, fps)
+        commands.append(SetAnimation(animation, play=True, repetitions=1))
     return commands, target
 
 
-def pack(commands: list) -> list[bytes]:
-    """Each command lowered to meshcat's msgpack message, as ``Visualizer`` would send it."""
-    # Single-precision floats: three.js keeps float32 anyway, and the files are a third smaller.
-    return [umsgpack.packb(command.lower(), force_float_precision="single") for command in commands]
+def _ext(value: object) -> msgpack.ExtType:
+    """meshcat's typed arrays (``umsgpack.Ext``) as the msgpack library's extension type."""
+    if isinstance(value, umsgpack.Ext):
+        return msgpack.ExtType(value.type, value.data)
+    raise TypeError(f"cannot pack {type(value).__name__} into a meshcat message")
+
+
+def pack(commands: list, *, reference: bool = False) -> list[bytes]:
+    """Each command lowered to meshcat's msgpack message, as ``Visualizer`` would send it.
+
+    Single-precision floats: three.js keeps float32 anyway, and the files are a third smaller. The
+    messages are packed by the ``msgpack`` library's C encoder (the animation is tens of thousands of
+    small maps: meshcat's pure-Python ``umsgpack`` took most of a scene's export time); with
+    `reference`, by ``umsgpack`` as meshcat itself packs them (the same bytes: a test compares them).
+    """
+    if reference:
+        return [umsgpack.packb(command.lower(), force_float_precision="single") for command in commands]
+    return [msgpack.packb(command.lower(), use_single_float=True, use_bin_type=True, default=_ext)
+            for command in commands]
