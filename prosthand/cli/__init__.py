@@ -32,7 +32,7 @@ from collections.abc import Sequence
 
 from ..errors import ProsthandError
 
-_SUBCOMMANDS = ("info", "crosscheck", "simulate", "scene", "compare", "config", "models")
+_SUBCOMMANDS = ("info", "crosscheck", "simulate", "scene", "compare", "config", "models", "identify", "sweep", "grasp")
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 _INTEGER = re.compile(r"[+-]?\d+")
 
