@@ -97,3 +97,19 @@ def test_hand_written_loop_matches_the_adaptive_law(hand, rng, closed_loop_modul
     np.testing.assert_allclose(dx[:hand.nv], v, rtol=0, atol=0)
     np.testing.assert_allclose(dx[hand.nv:2 * hand.nv], hand.forward_dynamics(q, v, tau), rtol=1e-10, atol=1e-9)
     np.testing.assert_allclose(dx[2 * hand.nv:], pi_dot, rtol=1e-10, atol=1e-18)
+
+
+@pytest.mark.parametrize("script, rows, keys", [
+    ("bench_adaptation.py", "results", {"law", "us_per_step_median", "ratio_to_gradient"}),
+    ("bench_any_urdf.py", "results", {"plan", "params", "n_parameters", "worst_err_after_1s_deg", "steps"}),
+    ("bench_grasp.py", "runs", {"name", "wall_s", "steps", "real_time_factor", "held"}),
+])
+def test_the_newer_benchmarks_print_their_json(script, rows, keys):
+    """The controller-step, any-URDF and grasp benchmarks (bench_plots and bench_sweep take longer: their
+    parts are tested by the plots' and the sweep's own tests)."""
+    document = _run(script)
+    assert MACHINE_KEYS <= set(document["machine"]) and document[rows]
+    for row in document[rows]:
+        assert keys <= set(row), row
+        numbers = [row[k] for k in keys if isinstance(row[k], (int, float)) and not isinstance(row[k], bool)]
+        assert all(_positive(x) for x in numbers), row

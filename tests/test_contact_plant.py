@@ -18,7 +18,7 @@ from prosthand.planning import paper_plan
 from prosthand.plants import FreeMotionPlant, MujocoPlant, Rod, run_sampled
 from prosthand.simulation import Perturbation, perturbed_hand
 
-EQUIVALENCE_HORIZON_S = 3.0  # the paper's 20 s agree to 4e-14 deg (benchmarks/bench_grasp.py); 3 s keep CI cheap
+EQUIVALENCE_HORIZON_S = 20.0  # the paper's 20 s (about 15 s of CI for both plants; they agree to 4e-14 deg)
 
 
 @pytest.mark.parametrize("scaled", [False, True])
@@ -34,6 +34,7 @@ def test_mass_matrix_and_gravity_equal_pinocchios(hand, scaled):
         np.testing.assert_allclose(plant.gravity(q), g_ref, rtol=0, atol=1e-12 * np.abs(g_ref).max())
 
 
+@pytest.mark.slow
 def test_free_motion_trajectories_agree_with_the_pinocchio_plant(hand):
     config = GraspConfig()
     controller = build_controller(hand, config, {d: np.array([1.0, 0.0, 0.0]) for d in hand.digits})
