@@ -20,11 +20,13 @@ import re
 import secrets
 import stat
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import BinaryIO
 
 from .errors import InputError, OutputError
 
-__all__ = ["write_atomic", "ensure_folder", "output_path", "output_file", "remove_stale_temporaries", "describe_kind"]
+__all__ = ["write_atomic", "write_atomic_with", "ensure_folder", "output_path", "output_file", "remove_stale_temporaries", "describe_kind"]
 
 # Temporaries of a process that may still be writing are kept; those of an older prosthand
 # (no process id in the name) once they are this old, s.
@@ -90,7 +92,8 @@ def describe_kind(mode: int) -> str:
 
 
 def write_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
-    """Write `data` to `path` through a temporary file in the same folder and ``os.replace``.
+    """Write `data` to `path` through a temporary file in the same folder and ``os.replace``
+    (:func:`write_atomic_with` writing `data`).
 
     A reader never sees a partial file, an existing file is replaced only once the new one is
     complete, and on any error or interruption (``KeyboardInterrupt`` included) the temporary
@@ -105,6 +108,19 @@ def write_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
         OutputError: `path` is a folder, a symbolic link, a device or anything but a regular file
             (never replaced), or its folder is missing or not writable, or the disk is full.
     """
+    return write_atomic_with(path, lambda stream: stream.write(data))
+
+
+def write_atomic_with(path: str | os.PathLike[str], write: Callable[[BinaryIO], object]) -> Path:
+    """As :func:`write_atomic`, the content written by ``write(stream)`` into the temporary file's open
+    binary stream (streamed: e.g. a Parquet writer's row groups, never all in memory at once).
+
+    Returns:
+        The absolute path written.
+
+    Raises:
+        As :func:`write_atomic`; whatever `write` raises (the temporary file is removed).
+    """
     target = output_file(path)
     remove_stale_temporaries(target.parent, target.name)
     temporary = target.parent / f".{target.name}.{os.getpid()}-{secrets.token_hex(6)}.tmp"
@@ -114,7 +130,7 @@ def write_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
         raise OutputError(f"{target}: cannot write in {target.parent} ({exc.strerror or exc})") from None
     try:
         with os.fdopen(descriptor, "wb") as stream:
-            stream.write(data)
+            write(stream)
             stream.flush()
             os.fsync(stream.fileno())
         os.replace(temporary, target)

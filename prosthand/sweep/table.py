@@ -19,7 +19,6 @@ import io
 import json
 import os
 import re
-import secrets
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -29,7 +28,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .._files import remove_stale_temporaries, write_atomic
+from .._files import remove_stale_temporaries, write_atomic, write_atomic_with
 from ..errors import OutputError
 
 __all__ = ["PARTS", "TABLE", "METADATA_KEY", "schema", "PartWriter", "part_files", "iter_batches", "done_mask",
@@ -163,12 +162,10 @@ def compact(folder: Path, table_schema: pa.Schema) -> Path:
     Returns:
         The table's path.
     """
-    target = folder / TABLE
-    remove_stale_temporaries(folder, TABLE)
-    temporary = folder / f".{TABLE}.{os.getpid()}-{secrets.token_hex(6)}.tmp"
     parts = part_files(folder)
-    try:
-        with pq.ParquetWriter(temporary, table_schema) as writer:
+
+    def write(stream) -> None:
+        with pq.ParquetWriter(stream, table_schema) as writer:
             pending: list[pa.RecordBatch] = []
             count = 0
             for batch in iter_batches(folder):
@@ -179,14 +176,8 @@ def compact(folder: Path, table_schema: pa.Schema) -> Path:
                     pending, count = [], 0
             if pending:
                 writer.write_table(pa.Table.from_batches(pending, table_schema))
-        with open(temporary, "rb+") as stream:
-            os.fsync(stream.fileno())
-        os.replace(temporary, target)
-    except BaseException as exc:
-        temporary.unlink(missing_ok=True)
-        if isinstance(exc, OSError):
-            raise OutputError(f"{target}: cannot write ({exc.strerror or exc})") from None
-        raise
+
+    target = write_atomic_with(folder / TABLE, write)
     for part in parts:  # their rows are in the table now (a part left by a kill here is skipped as a duplicate)
         part.unlink(missing_ok=True)
     try:
