@@ -117,8 +117,12 @@ class LocalEngine(Engine):
 def _stop(pool: ProcessPoolExecutor, *, wait: bool) -> None:
     """Shut `pool` down; without `wait`, terminate its processes (also one it started after it broke, which
     its own clean-up does not know of, and which would keep the interpreter from exiting)."""
+    def known() -> list:
+        return list((getattr(pool, "_processes", None) or {}).values())
+
+    processes = known()  # before the shutdown too: a broken pool's manager may drop a live process from its table
     pool.shutdown(wait=wait, cancel_futures=True)
-    processes = list((getattr(pool, "_processes", None) or {}).values())
+    processes += [p for p in known() if p not in processes]
     for process in processes:  # their chunks are not recorded: they run again
         if process.is_alive():
             process.terminate()
