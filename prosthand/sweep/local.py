@@ -122,6 +122,10 @@ def _stop(pool: ProcessPoolExecutor, *, wait: bool) -> None:
 
     processes = known()  # before the shutdown too: a broken pool's manager may drop a live process from its table
     pool.shutdown(wait=wait, cancel_futures=True)
+    manager = getattr(pool, "_executor_manager_thread", None)
+    if getattr(pool, "_broken", False) and manager is not None and manager.is_alive():  # a broken pool's manager
+        # ends on its own (it only cleans up); once it has, it can start no process we would not see
+        manager.join(timeout=5.0)
     processes += [p for p in known() if p not in processes]
     for process in processes:  # their chunks are not recorded: they run again
         if process.is_alive():
