@@ -13,6 +13,7 @@ from prosthand.config import GainsConfig, SimulateConfig
 from prosthand.control import Gains
 from prosthand.control.natural import (NaturalAdaptiveController, dual_matrices, flow_of_factors, log_cholesky,
                                        log_det_divergence, min_pseudo_inertia_eigenvalues, parameters_from_log_cholesky,
+                                       parameters_from_pseudo_inertias,
                                        pseudo_inertias, _factors)
 from prosthand.errors import ConfigError, InputError, SimulationError
 from prosthand.experiment import build_controller
@@ -149,3 +150,55 @@ def test_large_gamma_does_not_blow_up(hand, plan):
     assert np.isfinite(res.q).all() and np.abs(res.error).max() < 2.0
     pis = law.estimate(res.state)
     assert np.abs(pis).max() < 10 * np.abs(law.pi0).max()
+
+
+def _reference_step(law, t, q, v, refs, state):
+    """The natural law's step composed the slow way from the module's reference functions."""
+    lam = law.gains.Lambda
+    e_dot = refs[1] - v
+    r = e_dot + lam * (refs[0] - q)
+    y = law.dynamics.tracking_regressor(q, v, r, refs[2] + lam * e_dot)
+    u = _factors(state[:law._n].reshape(-1, 10))
+    pi = parameters_from_pseudo_inertias(u @ u.transpose(0, 2, 1))
+    rel = law.gamma * (u.transpose(0, 2, 1) @ dual_matrices(r @ y) @ u)
+    w = min(max(state[-1], 0.0), 1.0)
+    target = 1.0 / (1.0 + np.sqrt((rel ** 2).sum(axis=(1, 2)).max()) / law.trust_rate)
+    w_dot = 0.0 if math.isinf(law.trust_rate) else 10.0 * law.gains.Lambda.max() * max(target - w, 0.0)  # w = 1 fixed
+    return y @ pi + law.gains.KD * r, np.concatenate([flow_of_factors(u, w * rel).reshape(-1), [w_dot]])
+
+
+@pytest.mark.parametrize("trust_rate", [10.0, math.inf])
+def test_fused_step_equals_the_reference_formulas(hand, plan, rng, trust_rate):
+    """output()'s fused step gives the numbers of _factors, parameters_from_pseudo_inertias, dual_matrices and
+    flow_of_factors composed the slow way, on random physical states (w below, inside and above [0, 1], and
+    off-diagonal parameters large enough to take the exact bounds check), and returns fresh arrays."""
+    law = NaturalAdaptiveController(hand, Gains.create(hand.nv, 0), geometry_prior(hand), trust_rate=trust_rate)
+    kept, rising = None, 0
+    for i, (w, error) in enumerate([(0.0, 1.0), (0.3, 1.0), (1.0, 1.0), (-0.4, 1.0), (1.7, 1.0), (0.9, 1.0),
+                                    (0.6, 1e-5)]):  # the last: a small error, the trust factor rises
+        t = rng.uniform(0.1, 5.0)
+        refs = [x[0] for x in plan.sample(t)]
+        q = refs[0] + 0.05 * error * rng.standard_normal(hand.nv)
+        v = refs[1] + 0.5 * error * rng.standard_normal(hand.nv)
+        theta = law.theta0.reshape(-1, 10) + rng.normal(scale=0.5, size=(hand.nv, 10))
+        if i == 5:
+            theta[:, 4:] *= 300.0  # sum of squares beyond the fast bound, every log inside it
+        state = np.concatenate([theta.reshape(-1), [w]])
+        tau, s_dot = law.output(t, q, v, *refs, state)
+        tau_ref, s_dot_ref = _reference_step(law, t, q, v, refs, state)
+        np.testing.assert_allclose(tau, tau_ref, rtol=1e-12, atol=1e-12 * np.abs(tau_ref).max())
+        np.testing.assert_allclose(s_dot, s_dot_ref, rtol=1e-12, atol=1e-12 * np.abs(s_dot_ref).max())
+        if kept is not None:  # the previous call's arrays are not overwritten by this one
+            np.testing.assert_array_equal(kept[0], kept[1])
+        kept = (s_dot, s_dot.copy())
+        rising += bool(0 < w < 1 and s_dot_ref[-1] > 0)
+    assert rising == (1 if math.isfinite(trust_rate) else 0)
+
+
+def test_a_nan_log_stops_naming_the_body(hand, plan):
+    law = NaturalAdaptiveController(hand, Gains.create(hand.nv, 0), geometry_prior(hand))
+    state = law.initial_state()
+    state[10 * 5 + 2] = math.nan  # body 5's d2
+    ref = [x[0] for x in plan.sample(0.5)]
+    with pytest.raises(SimulationError, match=f"body '{hand.body_names[5]}' left the physical set"):
+        law.output(0.5, np.zeros(hand.nv), np.zeros(hand.nv), *ref, state)

@@ -45,7 +45,9 @@ would run the law backwards.
 
 from __future__ import annotations
 
+import functools
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -254,6 +256,7 @@ class NaturalAdaptiveController(Controller):
         self._rise = 10.0 * float(np.max(gains.Lambda))  # beta, 1/s
         self._n = 10 * self.nv
         self.state_names = [f"{b}.{p}" for b in self.body_names for p in LOG_CHOLESKY_NAMES] + ["trust"]
+        self._step = _step_maps(self.gamma, self.nv)
 
     def initial_state(self) -> np.ndarray:
         return np.concatenate([self.theta0, [1.0 if self._inv_sigma == 0.0 else 0.0]])
@@ -283,8 +286,40 @@ class NaturalAdaptiveController(Controller):
         e_dot = q_dot_desired - v
         r = e_dot + lam * (q_desired - q)
         y = self._regressor(q, v, r, q_ddot_desired + lam * e_dot)
-        u = self._pseudo_factors(t, state)
-        return y @ self._parameters(u) + self._KD * r, self._flow(u, r @ y, state[self._n])
+        # _pseudo_factors, _parameters and _flow fused into fewer numpy calls (their per-call overhead, not
+        # arithmetic, is the cost on 4x4 matrices); the same numbers (tests/test_natural.py checks them).
+        n, m = self._n, self._step
+        theta = state[:n]
+        if not theta @ theta < _LOG_BOUND * _LOG_BOUND:  # sufficient for the logs' bounds (NaN fails it too)
+            self._pseudo_factors(t, state)  # the exact check: raises, naming the body, if a log is out of bounds
+        row = m.template.copy()  # per body [c (10) | e^alpha, e^d1, e^d2, e^d3 | s12 ... t3 | 1]
+        row[:, :10] = (r @ y).reshape(-1, 10)
+        row[:, 10:20] = theta.reshape(-1, 10)
+        logs = row[:, 10:14]
+        np.exp(logs, out=logs)
+        lifted = row @ m.lift  # [G(gamma c) | V | V | V^T | V at flow_v], V = U / e^alpha
+        lifted[:, 16:64] *= row[:, 10:11]  # V -> U
+        mats = lifted[:, :64].reshape(-1, 4, 4, 4)
+        products = mats[:, :2] @ mats[:, 2:]  # [G U, U U^T]
+        rel = (mats[:, 3] @ products[:, 0]).reshape(-1, 16)  # gamma U^T G U: relative rates at full trust
+        out = np.empty(n + 1)  # fresh: the caller may keep it
+        w = min(max(float(state[n]), 0.0), 1.0)  # the integrator overshoots the rise of w (module docstring)
+        rates = out[:n].reshape(-1, 10)
+        np.matmul(lifted[:, 64:] * rel[:, m.flow_rel], m.flow, out=rates)  # flow_of_factors(U, rel)
+        rates *= w
+        out[n] = self._fast_trust_rate(rel, w)
+        pi = (products[:, 1].reshape(-1, 16) @ _MAPS["to_pi"]).reshape(-1)
+        return y @ pi + self._KD * r, out
+
+    def _fast_trust_rate(self, rel: np.ndarray, w: float) -> float:
+        """:meth:`_trust_rate` of `rel` flattened to (n, 16) (the same number), without the norm when w cannot
+        rise (w >= 1: the target is at most 1)."""
+        if self._inv_sigma == 0.0 or w >= 1.0:
+            return 0.0
+        squares = np.vecdot(rel, rel).tolist()
+        largest = max(squares) if math.isfinite(sum(squares)) else math.nan  # a NaN or inf propagates, as in numpy
+        target = 1.0 / (1.0 + math.sqrt(largest) * self._inv_sigma)
+        return self._rise * (target - w) if target > w else 0.0
 
     @staticmethod
     def _parameters(u: np.ndarray) -> np.ndarray:
@@ -330,3 +365,45 @@ def flow_of_factors(u: np.ndarray, s: np.ndarray) -> np.ndarray:
 
 
 _MAPS = _linear_maps()
+
+
+class _StepMaps(NamedTuple):
+    """The constant maps of :meth:`NaturalAdaptiveController.output`'s fused step (see :func:`_step_maps`)."""
+
+    template: np.ndarray  # (n, 21) the step's per-body row, zero but for its constant 1
+    lift: np.ndarray  # (21, 64 + p) the row to [G | V | V | V^T | V at flow_v]
+    flow_rel: np.ndarray  # (p,) entries of rel (flattened) in the flow's bilinear form
+    flow: np.ndarray  # (p, 10) the form's coefficients: theta' / w = (V[flow_v] * rel[flow_rel]) @ flow
+
+
+def _step_maps(gamma: float, n: int) -> _StepMaps:
+    """The fused step's maps for `n` bodies at rate `gamma`, built from :func:`_linear_maps`' (one source).
+
+    A body's row is [c (10) | e^alpha, e^d1, e^d2, e^d3 | s12, s23, s13, t1, t2, t3 | 1]; V = U / e^alpha
+    (V_33 = 1) is linear in its last ten entries, G(gamma c) in its first ten. The flow of factors is
+    bilinear in (V, S): its linear part in S is V_33 S, so theta' = sum over pairs V_a S_b T[a, b]."""
+    m = _MAPS
+    to_v, flow_v, flow_rel, flow = _flow_form()
+    transpose = np.arange(16).reshape(4, 4).T.reshape(-1)
+    lift = np.zeros((21, 64 + flow_v.size))
+    lift[:10, :16] = gamma * m["dual"]
+    lift[11:, 16:32] = lift[11:, 32:48] = to_v
+    lift[11:, 48:64] = to_v[:, transpose]
+    lift[11:, 64:] = to_v[:, flow_v]
+    template = np.zeros((n, 21))
+    template[:, 20] = 1.0
+    return _StepMaps(template, lift, flow_rel, flow)
+
+
+@functools.cache
+def _flow_form() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(10, 16) map of (e^d, off-diagonals, 1) to V, and flow_of_factors as a bilinear form in the entries
+    of V and S: the pairs (flow_v, flow_rel) it couples and their (p, 10) coefficients."""
+    m = _MAPS
+    to_v = np.vstack([m["diag_u"], m["off_u"], m["e33"]])
+    eye = np.eye(16)
+    # T[a, b]: theta' for V = E_a, S = E_b (one entry each), from the maps flow_of_factors uses
+    form = np.array([[np.concatenate([eye[b] * eye[a, 15], (eye[a].reshape(4, 4) @ (eye[b] @ m["z"]).reshape(4, 4))
+                                      .reshape(16)]) @ m["rates"] for b in range(16)] for a in range(16)])
+    flow_v, flow_rel = np.nonzero(np.abs(form).sum(axis=2) * (np.abs(to_v).sum(axis=0) > 0)[:, None])
+    return to_v, flow_v, flow_rel, form[flow_v, flow_rel]
