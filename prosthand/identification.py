@@ -255,7 +255,8 @@ CONSISTENT_LAWS = ("adaptive-natural", "composite-gradient", "composite-natural"
 
 def build_law(hand: Hand, config):
     """The natural or composite law of ``config.controller`` on `hand` (standard parameters), its gains from
-    ``config.gains`` (gamma, prior_density_scale, filter_rate, prediction_gain; unset: the defaults).
+    ``config.gains`` (gamma for adaptive-natural; prior_density_scale, filter_rate, prediction_gain,
+    information_rate; unset: the defaults).
 
     Every law here starts from :func:`geometry_prior`; the composite laws' gain is the information gain of the
     default excitation plan (:func:`excitation_information`), the same on any plan they track.
@@ -288,8 +289,9 @@ def build_law(hand: Hand, config):
     if name == "composite-gradient":
         return CompositeGradientController(hand, Gains(gains.Lambda, gains.KD, information_gain(k, info, rate)),
                                            prior, **composite)
-    return CompositeNaturalController(hand, gains, prior, gamma=_scalar("gains.gamma", g.gamma, DEFAULT_GAMMA),
-                                      information=information_metric(k, info, rate), **composite)
+    # With the information metric the composite natural law has no gamma (its metric is Q plus a decaying
+    # log-det barrier: prosthand.control.composite.CompositeNaturalController).
+    return CompositeNaturalController(hand, gains, prior, information=information_metric(k, info, rate), **composite)
 
 
 def _scalar(key: str, value, default: float) -> float:

@@ -142,8 +142,9 @@ def test_identify_cli_json_and_urdf(tmp_path, capsys):
     assert "--duration" in capsys.readouterr().err
     code = main(["identify", "--quiet", "--controller", "adaptive"] + ["--config", str(_config(tmp_path, "base"))])
     assert code == 2 and "standard parameters" in capsys.readouterr().err
-    # the default law (composite-gradient) leaves the physical set: no URDF of it, refused before the run
-    code = main(["identify", "--quiet", "--duration", "1.5", "--write-urdf", str(tmp_path / "other.urdf")])
+    # the composite gradient law leaves the physical set: no URDF of it, refused before the run
+    code = main(["identify", "--quiet", "--controller", "composite-gradient", "--duration", "1.5", "--write-urdf",
+                 str(tmp_path / "other.urdf")])
     err = capsys.readouterr().err
     assert code == 2 and "composite-gradient" in err and "physically consistent" in err
     assert not (tmp_path / "other.urdf").exists()

@@ -1,10 +1,10 @@
 """``prosthand identify``: learn the hand's identifiable inertial parameters, physically consistent.
 
-Runs a law with composite adaptation (default: composite-gradient, whose base parameters converge
-to within 2 % in 30 s on the excitation plan; composite-natural keeps every body's estimate a
-physical rigid body, but its base parameters converge slowly: see the README) on a joint-space
-multi-sine excitation plan within the joint limits (or, with ``--plan paper``, the paper's plan),
-against the plant with the configured
+Runs a law with composite adaptation (default: composite-natural, whose estimate is a physical rigid
+body per link at every step and whose base parameters converge to within 2 % in 30 s on the excitation
+plan; composite-gradient converges as fast but its standard-parameter estimate is not physical: see the
+README) on a joint-space multi-sine excitation plan within the joint limits (or, with ``--plan paper``,
+the paper's plan), against the plant with the configured
 perturbation (``--mass-scale``), and prints per digit the identifiable (base) parameters
 estimated against the plant's own, the smallest pseudo-inertia eigenvalue over the run and the
 condition number of the plan's information matrix. ``--write-urdf PATH`` saves the final
@@ -37,9 +37,10 @@ def add_parser(sub) -> None:
     p = sub.add_parser("identify", help="estimate the identifiable inertial parameters on an exciting plan",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_urdf_options(p)
-    p.add_argument("--controller", choices=("adaptive",) + CONSISTENT_LAWS, default="composite-gradient",
-                   help="the law (default composite-gradient; adaptive is the paper's gradient law; "
-                        "adaptive-natural and composite-natural keep every estimate physical)")
+    p.add_argument("--controller", choices=("adaptive",) + CONSISTENT_LAWS, default="composite-natural",
+                   help="the law (default composite-natural: physical at every step, and it converges; adaptive "
+                        "is the paper's gradient law; adaptive-natural and composite-natural keep every estimate "
+                        "physical)")
     p.add_argument("--plan", choices=PLANS, default="excitation", help="the plan tracked (default excitation)")
     p.add_argument("--duration", type=positive_number, default=None, metavar="S",
                    help="simulated time, s (default 30 on the excitation plan)")

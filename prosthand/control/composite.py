@@ -20,22 +20,24 @@ a central difference of Y_p in q along q_dot (second order, relative error ~1e-1
 on the structurally non-zero entries of the regressors.
 
 The update's covector becomes y = Y^T r - kappa Y_f^T e_p: the gradient law moves pi_hat by
-Gamma^-1 y, the natural law by J' = gamma J G(y) J. With V as for the tracking law,
-V' = -r^T K_D r - kappa |e_p|^2.
+Gamma^-1 y; the natural law, with the plan's information metric Q, by (Q + c H)^-1 y, a Bregman
+flow whose log-det barrier keeps every body physical (:class:`CompositeNaturalController`). With V
+as for the tracking law, V' <= -r^T K_D r - kappa |e_p|^2.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
 from ..errors import ConfigError
 from .adaptive import AdaptiveController
-from .base import Gains
-from .natural import (DEFAULT_GAMMA, DEFAULT_TRUST_RATE, NaturalAdaptiveController, _rate, dual_matrices,
-                      flow_of_factors, pseudo_inertias)
+from .base import Gains, LinearPart, torque_jacobians
+from .natural import (DEFAULT_GAMMA, DEFAULT_TRUST_RATE, NaturalAdaptiveController, _factors, _rate,
+                      dual_matrices, flow_of_factors, pseudo_inertias)
 
 __all__ = ["RegressorFilter", "CompositeGradientController", "CompositeNaturalController",
            "DEFAULT_FILTER_RATE", "DEFAULT_PREDICTION_GAIN"]
@@ -43,7 +45,12 @@ __all__ = ["RegressorFilter", "CompositeGradientController", "CompositeNaturalCo
 DEFAULT_FILTER_RATE = 5.0
 """lambda_f, 1/s: the filters' bandwidth (above the excitation plan's highest frequency, 1 Hz)."""
 DEFAULT_BARRIER = 0.01
-"""The composite natural law's barrier weight relative to its information metric (see the class)."""
+"""The composite natural law's final barrier weight, relative to its information metric's slowest base rate at
+the prior (see the class)."""
+DEFAULT_BARRIER_BOOST = 1e3
+"""The composite natural law's barrier weight at the start over its final one (it decays from there)."""
+DEFAULT_BARRIER_TIME = 2.0
+"""s: the time constant of the barrier weight's decay."""
 DEFAULT_PREDICTION_GAIN = 100.0
 """kappa, rad/s per N m: the prediction error's weight against the tracking error's (with the default
 information gain of rate 5e-3, the prediction term moves every base direction at about 0.5/s)."""
@@ -176,23 +183,39 @@ class CompositeNaturalController(NaturalAdaptiveController):
     """The natural law plus the prediction error, physically consistent by construction.
 
     Without `information` the update is the natural law's closed form on the composite covector,
-    J' = gamma w J G(Y^T r - kappa Y_f^T e_p) J. With an information metric Q (e.g. the excitation plan's,
-    :func:`prosthand.identification.information_metric`) the Bregman function becomes
-    psi = -sum_k c_k log det J_k / w + 1/2 pi^T Q pi: the update is pi' = (c H / w + Q)^-1 y, solved per
-    digit (Q couples a digit's bodies), and carried to the log-Cholesky state exactly (J' = U S U^T,
-    S = U^-1 J(pi') U^-T). The barrier keeps every body inside the physical set (its divergence is
-    infinite on the boundary) while Q makes the base directions converge at the plan's least-squares
-    rates; V = 1/2 r^T M r + D_psi(pi || pi_hat) has V' <= -r^T K_D r - kappa |e_p|^2. The barrier's
-    weight c is per digit `barrier` times tr(Q_d) / tr(H_d) at the prior (scale-free: 1 % by default),
-    and takes the place of 1/gamma, also in the trust factor (c / w). Measured, this law stays physical and
-    stable but hardly converges: while r is not small the trust factor stays near 0 and c / w slows every
-    direction; without the trust factor (w = 1) it blows up in the transient (the log-Cholesky state's
-    rates near the boundary outrun the integrator).
+    J' = gamma w J G(Y^T r - kappa Y_f^T e_p) J (with its trust factor w).
 
-    Args: as :class:`~prosthand.control.natural.NaturalAdaptiveController`, plus filter_rate (lambda_f,
-    1/s), prediction_gain (kappa >= 0) and information (Q, (10 nv, 10 nv) symmetric PSD, or None).
+    With an information metric Q (:func:`prosthand.identification.information_metric`: K^T I_b K / rho, the
+    excitation plan's) the estimate follows the mirror flow of the Bregman function
 
-    State: the natural law's (log-Cholesky parameters, trust), then the filter's.
+        psi_t(pi) = 1/2 pi^T Q pi + c_d(t) sum_k (-log det J_k(pi))   (per digit d, bodies k of d),
+
+    (Q + c H(pi_hat)) pi_hat' = y,  y = Y^T r - kappa Y_f^T e_p,  H the log-det Hessian. Q alone (c = 0) gives the
+    base parameters the composite gradient law's rates rho I_b^-1 (every base direction at kappa rho on the
+    plan); Q is zero on the unidentifiable directions, where the barrier alone decides: it moves them to keep
+    every body inside the physical set. The system is solved in each digit's base coordinates (T the
+    orthonormal range of Q_d = T Lam T^T, P = T^T H^-1 T): z = (Lam P + c)^-1 T^T y, pi' = H^-1 T z, H^-1 in
+    closed form (H^-1 x = pi(J G(x) J)); so c may be tiny without an ill-conditioned solve (Q + c H itself has a
+    condition number near 1e18), and the rate is carried to the log-Cholesky state exactly.
+
+    The barrier's weight decays: c_d(t) = barrier (1 + barrier_boost e^(-t / barrier_time)) lambda_min(Lam P)
+    at the prior. Large at first, it keeps the bodies away from the boundary while the x3 prior's transient
+    throws the least-squares directions about (with a small weight from the start the bodies of three digits
+    came within 1e-3 of singular and then hardly moved: 96 % worst base error after 30 s); small later, it lets
+    the base parameters converge at the least-squares rates (0.23 % worst after 30 s of the excitation plan
+    from the x3 prior, every body physical: README). Because c never increases,
+    V = 1/2 r^T M r + D_psi_t(pi || pi_hat) has V' = -r^T K_D r - kappa |e_p|^2 + c'(t) D_logdet <= both.
+
+    The integrator sees the adaptation loop (:meth:`linearize`): d tau / d theta = Y d pi / d theta and
+    d theta' / d(q, q_dot) through r, so the loop is implicit and the estimate's error enters the step control
+    (without them the simulator integrated the state blind, and a near-boundary excursion overflowed it).
+
+    Args: as :class:`~prosthand.control.natural.NaturalAdaptiveController` (gamma and trust_rate serve only
+    without `information`), plus filter_rate (lambda_f, 1/s), prediction_gain (kappa >= 0), information (Q,
+    (10 nv, 10 nv) symmetric PSD, or None), barrier (>= 0), barrier_boost (>= 0), barrier_time (s, > 0).
+
+    State: each body's log-Cholesky parameters, then the trust factor (without `information`) or the
+    barrier's clock (elapsed time, s, with it), then the filter's.
     """
 
     name = "composite-natural"
@@ -200,7 +223,8 @@ class CompositeNaturalController(NaturalAdaptiveController):
     def __init__(self, hand, gains: Gains, pi0, *, gamma: float = DEFAULT_GAMMA,
                  trust_rate: float = DEFAULT_TRUST_RATE, filter_rate: float = DEFAULT_FILTER_RATE,
                  prediction_gain: float = DEFAULT_PREDICTION_GAIN, information=None,
-                 barrier: float = DEFAULT_BARRIER) -> None:
+                 barrier: float = DEFAULT_BARRIER, barrier_boost: float = DEFAULT_BARRIER_BOOST,
+                 barrier_time: float = DEFAULT_BARRIER_TIME) -> None:
         super().__init__(hand, gains, pi0, gamma=gamma, trust_rate=trust_rate)
         self.filter = RegressorFilter(hand, filter_rate)
         self.kappa = _gain("gains.prediction_gain", prediction_gain)
@@ -211,21 +235,29 @@ class CompositeNaturalController(NaturalAdaptiveController):
                 raise ConfigError("information", f"expected a finite ({self._n}, {self._n}) matrix, got {q.shape}",
                                   q.shape)
             self._blocks = []
-            self._basis = pseudo_inertias(np.eye(10).reshape(-1))  # E_i = J(e_i), (10, 4, 4)
-            h0 = self._log_det_hessian(np.linalg.inv(self._factors0()))
-            self._weight = np.empty(self.nv)  # c_k, the barrier's weight per body
+            h_inv = self._inverse_hessians(self._factors0())
+            weight = _gain("barrier", barrier)
             for joints in hand.digits.values():
                 bodies = np.array(joints)
                 idx = (10 * bodies[:, None] + np.arange(10)[None, :]).reshape(-1)
-                q_d = q[np.ix_(idx, idx)]
-                self._weight[bodies] = _gain("barrier", barrier) * np.trace(q_d) / np.trace(h0[bodies], axis1=1,
-                                                                                          axis2=2).sum()
-                self._blocks.append((bodies, idx, q_d))
+                lam, vec = np.linalg.eigh(0.5 * (q[np.ix_(idx, idx)] + q[np.ix_(idx, idx)].T))
+                keep = lam > 1e-9 * lam.max()
+                basis = vec[:, keep].reshape(bodies.size, 10, -1)  # T_R: Q's range, (bodies, 10, nbase)
+                p0 = np.einsum("kia,kij,kjb->ab", basis, h_inv[bodies], basis)
+                smallest = float(np.min(np.linalg.eigvals(lam[keep][:, None] * p0).real))
+                self._blocks.append((bodies, idx, basis, lam[keep], weight * smallest))
+            self._pad = _padded(self._blocks, self._n, self.nv)
+            self.state_names[self._n] = "barrier_clock"
         self._own = self._n + 1
+        self.barrier_boost = _gain("barrier_boost", barrier_boost)
+        self.barrier_time = _rate("barrier_time", barrier_time, math.inf)
         self.state_names = self.state_names + [f"filter.{k}" for k in range(self.filter.n_states)]
 
     def initial_state(self) -> np.ndarray:
-        return np.concatenate([super().initial_state(), self.filter.initial_state()])
+        own = super().initial_state()
+        if self._blocks is not None:
+            own[-1] = 0.0  # no trust factor with the information metric: the entry is the barrier's clock
+        return np.concatenate([own, self.filter.initial_state()])
 
     def estimate(self, state: np.ndarray) -> np.ndarray:
         return super().estimate(np.asarray(state)[..., :self._own])
@@ -241,34 +273,124 @@ class CompositeNaturalController(NaturalAdaptiveController):
         tau = y @ pi_hat + self._KD * r
         y_f, tau_f, d_filter = self.filter.filtered(q, v, tau, state[own:])
         covector = r @ y - self.kappa * ((y_f @ pi_hat - tau_f) @ y_f)
-        w = min(max(state[own - 1], 0.0), 1.0)  # clipped as in the natural law
         if self._blocks is None:
+            w = min(max(state[own - 1], 0.0), 1.0)  # clipped as in the natural law
             return tau, np.concatenate([self._flow(u, covector, w), d_filter])
         out = np.empty(own)
-        tracking = (u.transpose(0, 2, 1) @ dual_matrices(r @ y) @ u) / self._weight[:, None, None]
-        out[-1] = self._trust_rate(tracking, w)
-        out[:-1] = flow_of_factors(u, self._relative_rates(u, covector, w)).reshape(-1)
+        out[:-1] = self._theta_rates(u, covector[None], self._boost(state[own - 1]))[0]
+        out[-1] = 1.0  # the barrier's clock
         return tau, np.concatenate([out, d_filter])
 
-    def _relative_rates(self, u: np.ndarray, covector: np.ndarray, w: float) -> np.ndarray:
-        """S (n, 4, 4) with J' = U S U^T for pi' = (H / (gamma w) + Q)^-1 covector, digit by digit."""
-        u_inv = np.linalg.inv(u)
-        hessian = self._log_det_hessian(u_inv) * (self._weight / max(w, 1e-12))[:, None, None]
-        pi_dot = np.empty(self._n)
-        for bodies, idx, q in self._blocks:
-            m = q.copy()
-            for k, b in enumerate(bodies):
-                m[10 * k:10 * k + 10, 10 * k:10 * k + 10] += hessian[b]
-            pi_dot[idx] = np.linalg.solve(m, covector[idx])
-        return u_inv @ pseudo_inertias(pi_dot) @ u_inv.transpose(0, 2, 1)
+    def _boost(self, elapsed: float) -> float:
+        """c(t) / c: the barrier's weight over its final one after `elapsed` seconds (never increasing)."""
+        return 1.0 + self.barrier_boost * math.exp(-max(elapsed, 0.0) / self.barrier_time)
+
+    def linearize(self, t, q, v, q_desired, q_dot_desired, q_ddot_desired, state, *, torque_jacobian=True):
+        """Also the adaptation loop's linear part (with the information metric): d tau / d theta = Y d pi/d theta
+        and, with Y frozen, d theta' / d(q, v) through r alone (theta' is linear in the covector); d tau/d(q, v)
+        by digit-parallel differences of the torque alone (the estimate held)."""
+        if self._blocks is None:
+            return super().linearize(t, q, v, q_desired, q_dot_desired, q_ddot_desired, state,
+                                     torque_jacobian=torque_jacobian)
+        tau, s_dot = self.output(t, q, v, q_desired, q_dot_desired, q_ddot_desired, state)
+        lam = self._Lambda
+        u = self._pseudo_factors(t, state)
+        pi_hat = self._parameters(u)
+
+        def torque(q_, v_):
+            e_dot = q_dot_desired - v_
+            r_ = e_dot + lam * (q_desired - q_)
+            return self._regressor(q_, v_, r_, q_ddot_desired + lam * e_dot) @ pi_hat + self._KD * r_
+
+        Tq, Tv = torque_jacobians(torque, q, v, tau, self._groups, positions=torque_jacobian != "velocity") \
+            if torque_jacobian else (None, None)
+        e_dot = q_dot_desired - v
+        y = self._regressor(q, v, e_dot + lam * (q_desired - q), q_ddot_desired + lam * e_dot)
+        n, nb, ns = self._n, self.nv, state.size
+        ts = np.zeros((nb, ns))
+        ts[:, :n] = np.einsum("jkp,kpt->jkt", y.reshape(nb, nb, 10), self._parameter_jacobian(u)).reshape(nb, n)
+        sv = np.zeros((ns, nb))
+        sv[:n] = -self._theta_rates(u, y, self._boost(state[self._own - 1])).T  # column j: theta' of Y_j
+        return tau, s_dot, LinearPart(Tq=Tq, Tv=Tv, Ts=ts, Sq=sv * lam, Sv=sv)
+
+    def _theta_rates(self, u: np.ndarray, covectors: np.ndarray, boost: float = 1.0) -> np.ndarray:
+        """(m, 10 n) log-Cholesky rates for each of the covectors (m, 10 n): pi' = (c H + Q)^-1 y, solved in each
+        digit's base coordinates (class docstring; all digits at once, padded to the largest) and carried to
+        the factors exactly."""
+        m, nb = covectors.shape[0], u.shape[0]
+        pad = self._pad
+        h_inv = np.concatenate([self._inverse_hessians(u), np.zeros((1, 10, 10))])[pad.bodies]  # (D, B, 10, 10)
+        p = (pad.basis_t @ h_inv @ pad.basis).sum(axis=1) + pad.filler  # P = T^T H^-1 T, (D, R, R)
+        d = np.sqrt(p[:, pad.diagonal, pad.diagonal])  # (D, R)
+        a = (d * pad.lam)[:, :, None] * (p / d[:, None, :])  # D Lam D P_n, P_n = D^-1 P D^-1
+        a[:, pad.diagonal, pad.diagonal] += pad.weight[:, None] * boost
+        y = np.concatenate([covectors, np.zeros((m, 1))], axis=1)[:, pad.entries]  # (m, D, B 10)
+        y_b = np.einsum("dxa,mdx->dam", pad.flat, y)  # T^T y
+        z = np.linalg.solve(a, d[:, :, None] * y_b) / d[:, :, None]  # (D, R, m)
+        xi = np.zeros((m, self._n + 1))
+        xi[:, pad.entries] = np.einsum("dxa,dam->mdx", pad.flat, z)
+        g = np.einsum("mki,iab->mkab", xi[:, :-1].reshape(m, nb, 10), _DUAL)
+        s = u.transpose(0, 2, 1)[None] @ g @ u[None]  # J' = J G(xi) J = U S U^T
+        return flow_of_factors(np.broadcast_to(u, (m, nb, 4, 4)).reshape(-1, 4, 4),
+                               s.reshape(-1, 4, 4)).reshape(m, -1)
+
+    @staticmethod
+    def _inverse_hessians(u: np.ndarray) -> np.ndarray:
+        """(n, 10, 10) inverse Hessians of -log det J_k in pi_k, from the factors U (n, 4, 4): column i is
+        pi(J G(e_i) J) (H^-1 y = pi(J G(y) J), the natural law's closed form)."""
+        j = u @ u.transpose(0, 2, 1)
+        return (j[:, None] @ _DUAL[None] @ j[:, None]).reshape(-1, 10, 16) @ _TO_PI
+
+    @staticmethod
+    def _parameter_jacobian(u: np.ndarray) -> np.ndarray:
+        """(n, 10, 10) d pi_k / d theta_k at the factors U (n, 4, 4) (row: parameter, column: log-Cholesky entry):
+        dU/d alpha = U, dU/d d_i = U_ii e_i e_i^T, dU/d (s, t) = U_33 times their unit pattern; dJ = dU U^T + U dU^T."""
+        d = np.zeros((u.shape[0], 10, 4, 4))
+        d[:, 0] = u
+        for i in range(3):
+            d[:, 1 + i, i, i] = u[:, i, i]
+        d[:, 4:] = u[:, 3, 3, None, None, None] * _OFF_PATTERN[None]
+        dj = d @ u.transpose(0, 2, 1)[:, None]
+        return ((dj + dj.transpose(0, 1, 3, 2)).reshape(-1, 10, 16) @ _TO_PI).transpose(0, 2, 1)
 
     def _factors0(self) -> np.ndarray:
-        from .natural import _factors
-
         return _factors(self.theta0.reshape(-1, 10))
 
-    def _log_det_hessian(self, u_inv: np.ndarray) -> np.ndarray:
-        """(n, 10, 10) Hessians of -log det J_k in pi_k: tr(J^-1 E_i J^-1 E_j), from U^-1 (n, 4, 4)."""
-        j_inv = u_inv.transpose(0, 2, 1) @ u_inv
-        a = np.einsum("kab,ibc->kiac", j_inv, self._basis)
-        return np.einsum("kiab,kjba->kij", a, a)
+
+class _Padded(NamedTuple):
+    """The digits' base coordinates stacked, padded to the largest digit (D digits, B bodies, R base directions);
+    padded entries point at a zero body (index n) and a zero covector entry (index 10 n)."""
+
+    bodies: np.ndarray  # (D, B) body indices
+    entries: np.ndarray  # (D, 10 B) parameter indices
+    basis: np.ndarray  # (D, B, 10, R) T per body
+    basis_t: np.ndarray  # (D, B, R, 10)
+    flat: np.ndarray  # (D, 10 B, R)
+    lam: np.ndarray  # (D, R) Lam (1 where padded)
+    filler: np.ndarray  # (D, R, R) 1 on the padded diagonal (keeps P invertible; its z is 0)
+    weight: np.ndarray  # (D,) the final barrier weight c_d
+    diagonal: np.ndarray  # (R,)
+
+
+def _padded(blocks, n: int, nb: int) -> _Padded:
+    d = len(blocks)
+    b = max(blk[0].size for blk in blocks)
+    r = max(blk[3].size for blk in blocks)
+    bodies = np.full((d, b), nb)
+    entries = np.full((d, 10 * b), n)
+    basis = np.zeros((d, b, 10, r))
+    lam = np.ones((d, r))
+    filler = np.zeros((d, r, r))
+    for i, (bod, idx, t, lm, _) in enumerate(blocks):
+        bodies[i, :bod.size] = bod
+        entries[i, :idx.size] = idx
+        basis[i, :bod.size, :, :lm.size] = t
+        lam[i, :lm.size] = lm
+        filler[i, np.arange(lm.size, r), np.arange(lm.size, r)] = 1.0
+    return _Padded(bodies, entries, basis, basis.transpose(0, 1, 3, 2).copy(), basis.reshape(d, 10 * b, r), lam,
+                   filler, np.array([blk[4] for blk in blocks]), np.arange(r))
+
+
+_DUAL = dual_matrices(np.eye(10).reshape(-1))  # G(e_i), (10, 4, 4)
+_TO_PI = np.linalg.pinv(pseudo_inertias(np.eye(10).reshape(-1)).reshape(10, 16).T).T  # J (16) -> pi (10), (16, 10)
+_OFF_PATTERN = _factors(np.eye(10)[4:]) - _factors(np.zeros((1, 10)))  # dU / d(s12 .. t3) at alpha = 0, (6, 4, 4)
