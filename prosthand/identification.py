@@ -149,7 +149,7 @@ def base_map(hand: Hand) -> tuple[np.ndarray, list[str], list[str]]:
 
 
 def _digit_of(hand: Hand, row: np.ndarray) -> str:
-    body = int(np.flatnonzero(np.abs(row) > 0)[0]) // 10
+    body = int(np.argmax(np.abs(row))) // 10  # a numerical base row has round-off (~1e-16) on other digits' bodies
     return hand.digit_of_joint(body)
 
 

@@ -127,3 +127,21 @@ def test_base_parameters_on_allegro_run(allegro, allegro_base):
     assert result.t[-1] == 1.0 and result.state.shape == (result.t.size, allegro_base.rank)
     np.testing.assert_allclose(result.true_state, allegro_base.parameters(), rtol=1e-12)
     assert np.max(np.abs(result.q - result.q_desired)) < np.deg2rad(5.0)
+
+
+def test_each_numerical_base_parameter_belongs_to_one_digit(allegro):
+    """The digits are coupled only through the fixed palm, so every base combination is local to one digit
+    (round-off aside); identification groups them by digit, and a plan's information is block-diagonal."""
+    from prosthand.excitation import excitation_plan, information_condition
+    from prosthand.identification import base_map
+
+    k, _, digits = base_map(allegro)
+    bodies = {name: np.zeros(k.shape[1], dtype=bool) for name in allegro.digits}
+    for name, joints in allegro.digits.items():
+        for b in joints:
+            bodies[name][10 * b:10 * b + 10] = True
+    for row, digit in zip(k, digits):
+        assert np.abs(row[~bodies[digit]]).max() <= 1e-9 * np.abs(row).max()
+    assert sorted(set(digits)) == sorted(allegro.digits)  # every digit has some
+    cond = information_condition(allegro, excitation_plan(allegro, 4.0), 100)
+    assert set(cond) == set(allegro.digits) | {"hand"} and all(np.isfinite(v) and v >= 1 for v in cond.values())
