@@ -25,7 +25,6 @@ is simulated first (``--quick``: 1 s of it, one repeat). ``--json`` prints
 from __future__ import annotations
 
 import argparse
-import io
 import tempfile
 import time
 from pathlib import Path
@@ -38,6 +37,7 @@ from prosthand.outputs import (ESTIMATES_DIGITS, ESTIMATES_RATE, estimate_output
                                 simulation_outputs, summary, summary_bytes, write_simulation)
 from prosthand.run_folder import RunFolder
 from prosthand.plots import plot_all, plot_angles, plot_errors, plot_estimates, plot_torques
+from prosthand.plots._figure import render_figure
 from prosthand.simulation import SimulationResult
 from prosthand.visualization import export_scene
 
@@ -105,7 +105,7 @@ def time_figures(result: SimulationResult, hand, repeats: int) -> list[dict]:
             started = time.process_time()
             figure = build()
             built = time.process_time()
-            figure.savefig(io.BytesIO(), format="png", dpi=150)
+            render_figure(figure, "png")  # as save_figure renders it
             builds.append(built - started)
             renders.append(time.process_time() - built)
         rows.append({"name": name, "build_cpu_s": sorted(builds)[len(builds) // 2],

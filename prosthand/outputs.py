@@ -144,7 +144,7 @@ def write_simulation(folder: RunFolder, result: SimulationResult, info: dict[str
 
     rows = result.t.size
     with_scene = scene and rows > 1
-    busy = (1.5 if with_scene else 0.0) + rows / 1000  # in error figures (~0.15 s): the scene, ~0.15 ms a row
+    busy = (0.17 if with_scene else 0.0) + rows * 1.2e-4  # s (bench_plots.py): the scene, the data at ~0.12 ms a row
     with start_plot_all(result, folder.folder, estimates, hand=hand, workers=workers, here=True,
                         busy=busy) as plots:
         written = [folder.record(result.save(folder.path("results.npz"))),

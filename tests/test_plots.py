@@ -103,6 +103,7 @@ def test_an_unknown_suffix_is_refused_before_drawing(adaptive, tmp_path, name):
                                             ({"figsize": "big"}, "figsize: expected"),
                                             ({"dpi": 1e5}, r"dpi: expected a number in \[10, 1200\]"),
                                             ({"time_scale": "symlog"}, "time_scale: expected one of"),
+                                            ({"error_scale": "log"}, "error_scale: expected one of"),
                                             ({"figsize": (50, 50), "dpi": 1000}, "pixels")])
 def test_bad_options_are_one_line_errors_and_write_nothing(adaptive, tmp_path, options, match):
     with pytest.raises(InputError, match=match):
@@ -115,7 +116,7 @@ def test_bad_options_are_one_line_errors_and_write_nothing(adaptive, tmp_path, o
 def test_plots_draw_into_the_callers_axes(adaptive):
     user = Figure()
     first, whole = user.subplots(1, 2)
-    assert plot_errors(adaptive, "little", ax=[first, whole]) is user
+    assert plot_errors(adaptive, "little", ax=[first, whole], time_scale="split") is user
     little = adaptive.digits["little"]
     assert len(first.lines) >= len(little) and len(whole.lines) >= len(little)
     first_second = adaptive.t <= adaptive.t[0] + 1.0
@@ -124,11 +125,34 @@ def test_plots_draw_into_the_callers_axes(adaptive):
     assert adaptive.plot("angles", digit="thumb", ax=single) is single.figure
     np.testing.assert_allclose(single.lines[0].get_ydata(), np.degrees(adaptive.q[:, adaptive.digits["thumb"][0]]))
     with pytest.raises(InputError, match="ax: this plot draws 2 panel"):
-        plot_errors(adaptive, "little", ax=first)
+        plot_errors(adaptive, "little", ax=first, time_scale="split")
     with pytest.raises(InputError, match="kind"):
         adaptive.plot("bode")
     with pytest.raises(InputError, match="digit: .*pinky"):
         adaptive.plot("errors", digit="pinky")
+
+
+def test_the_default_error_plot_carries_the_transient_and_the_bound_in_one_panel(adaptive):
+    """One panel per digit: time logarithmic beyond 10 ms, the error linear within +-1 deg and logarithmic beyond,
+    every sample inside the limits; "split" keeps its linear first second beside the zoomed whole run."""
+    from prosthand.simulation import ERROR_BOUND_DEG
+
+    fig = plot_errors(adaptive)
+    assert len(fig.axes) == len(adaptive.digits)
+    err = np.degrees(adaptive.error)
+    for a, joints in zip(fig.axes, adaptive.digits.values()):
+        assert a.get_xscale() == "symlog" and a.get_yscale() == "symlog"
+        position = a.yaxis.get_transform().transform  # the scale alone: its shape, whatever the limits
+        p_half, p_bound, p_10, p_100 = position(np.array([0.5, 1.0, 10.0, 100.0]) * ERROR_BOUND_DEG)
+        assert position(np.zeros(1))[0] == pytest.approx(0.0)
+        assert p_bound == pytest.approx(2 * p_half)  # linear within the bound
+        assert p_100 - p_10 == pytest.approx(p_10 - p_bound)  # a decade is a decade beyond it
+        low, high = a.get_ylim()
+        assert low <= err[:, joints].min() and err[:, joints].max() <= high
+        assert sorted(line.get_ydata()[0] for line in a.lines[len(joints):]) == [-ERROR_BOUND_DEG, ERROR_BOUND_DEG]
+    first, whole = plot_errors(adaptive, "little", time_scale="split").axes
+    assert first.get_yscale() == whole.get_yscale() == "linear"
+    assert plot_errors(adaptive, "little", time_scale="split", error_scale="symlog").axes[0].get_yscale() == "symlog"
 
 
 def test_desired_drawn_under_the_actual_angle_and_limits_drawn(adaptive, hand):

@@ -15,7 +15,8 @@ Every plot function takes a :class:`~prosthand.simulation.SimulationResult` and 
     plot_angles(adaptive, "little", "angles.pdf", hand=hand)   # with the joint limits, saved as PDF
     compare([pd, adaptive], ["PD", "adaptive"], "compare.svg", digit="little", hand=hand)
 
-The plots: :func:`plot_errors` (the first second beside the whole run, zoomed), :func:`plot_angles`
+The plots: :func:`plot_errors` (one panel per digit: the time logarithmic beyond 10 ms, the error
+linear within +-1 deg and logarithmic beyond; or the first second beside the whole run, zoomed), :func:`plot_angles`
 (desired and actual, joint limits), :func:`plot_torques` (effort limits), :func:`plot_estimates`
 (estimate / true, and the true-zero parameters as they are), :func:`compare` (runs overlaid; also
 ``prosthand compare``), :func:`plot_all` (the PNGs of an output folder; :func:`start_plot_all`

@@ -28,6 +28,7 @@ COLUMN_WIDTH_IN = 3.5  # one column of a two-column paper
 PAGE_WIDTH_IN = 7.0  # both columns
 LABEL_PT = 8.0  # axis labels and titles at the printed size
 SMALL_PT = 7.0  # ticks, legends, annotations: the smallest print most journals accept
+PNG_COMPRESS_LEVEL = 3  # zlib's level for PNG (Pillow's default 6): ~5 % of a figure's rendering saved, ~5 % larger
 PNG_DPI = 150  # a 3.5 inch figure is then 525 px wide (the 7 inch figures of before were 770 px at 110 dpi)
 SCREEN_BINS = 1000  # time bins per line (a min and a max each): above any axes' width in pixels
 FORMATS = {"png": {}, "pdf": {"CreationDate": None}, "svg": {"Date": None}}  # suffix -> metadata: no date in files
@@ -142,9 +143,16 @@ def save_figure(figure: Figure, path: str | os.PathLike[str], *, dpi: float | No
     if fmt == "png" and width * height * dpi ** 2 > MAX_PIXELS:
         raise InputError("dpi", f"{width:g} x {height:g} in at {dpi:g} dpi is {width * height * dpi ** 2:.3g} pixels; "
                          f"expected at most {MAX_PIXELS:.0e} (a smaller dpi or figure, or .pdf / .svg)", dpi)
+    return write_atomic(target, render_figure(figure, fmt, dpi))
+
+
+def render_figure(figure: Figure, fmt: str, dpi: float = PNG_DPI) -> bytes:
+    """The bytes of `figure` in `fmt` ("png", "pdf" or "svg") at `dpi`, as :func:`save_figure` writes them
+    (no date in the metadata; PNG at zlib level :data:`PNG_COMPRESS_LEVEL`)."""
     buffer = io.BytesIO()
-    figure.savefig(buffer, format=fmt, dpi=dpi, metadata=FORMATS[fmt])
-    return write_atomic(target, buffer.getvalue())
+    options = {"pil_kwargs": {"compress_level": PNG_COMPRESS_LEVEL}} if fmt == "png" else {}
+    figure.savefig(buffer, format=fmt, dpi=dpi, metadata=FORMATS[fmt], **options)
+    return buffer.getvalue()
 
 
 def root_figure(ax: Axes) -> Figure:

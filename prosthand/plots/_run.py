@@ -27,6 +27,9 @@ KINDS = ("errors", "angles", "torques", "estimates")
 _ZERO_TRUE = 1e-12  # |true| at most this times the largest |true|: a parameter whose true value is zero
 _FIRST_SECOND = 1.0  # s: the transient panel of the error plot
 _KIND_COLUMNS = 6  # entries per row of the estimates' legend
+# Build and render to PNG of plot_all's figures, s (benchmarks/bench_plots.py, paper's hand, 2 cores): an errors or
+# angles figure (one digit), and per panel of the torques (one per digit) and estimates (per digit, and "true = 0")
+RENDER_COST_S = {"errors": 0.13, "angles": 0.15, "torques": 0.095, "estimates": 0.09}
 
 
 def _digits(result: SimulationResult, digit: str | None) -> list[str]:
@@ -85,9 +88,14 @@ def _limit_lines(ax: Axes, values: list[tuple[str, float]], colours: dict[str, s
 
 
 def plot_errors(result: SimulationResult, digit: str | None = None, path: PathArg = None, *, ax: AxesArg = None,
-                figsize: tuple[float, float] | None = None, column: bool = True, time_scale: str = "split",
-                decimate: bool = True, title: str | None = None, dpi: float | None = None) -> Figure:
+                figsize: tuple[float, float] | None = None, column: bool = True, time_scale: str = "log",
+                error_scale: str | None = None, decimate: bool = True, title: str | None = None,
+                dpi: float | None = None) -> Figure:
     """Tracking errors e = qd - q (deg) against time, one row of panels per digit, with the +-1 deg bound.
+
+    By default one panel per digit carries both the transient and the tracking: the time is
+    logarithmic beyond 10 ms (the first second takes most of the axis) and the error linear within
+    +-1 deg (the bound) and logarithmic beyond (the first second's tens of degrees show too).
 
     Args:
         result: The run. digit: One digit's name, or ``None`` for every digit (one row each).
@@ -95,9 +103,11 @@ def plot_errors(result: SimulationResult, digit: str | None = None, path: PathAr
         ax: Draw into these Axes instead of a new figure: per digit, one Axes for time_scale "log" or
             "linear", two for "split" (first second, whole run), row by row.
         figsize: (width, height), inches. column: Default width 3.5 in (one paper column), else 7 in.
-        time_scale: "split" (default): the first second at full scale beside the whole run zoomed
-            to +-max(2 deg, 1.1 max|e| after 1 s); "log": one panel, the time since the start linear
-            up to 10 ms and logarithmic beyond (t = 0 is on it); "linear": one panel.
+        time_scale: "log" (default): one panel, the time since the start linear up to 10 ms and
+            logarithmic beyond (t = 0 is on it); "linear": one panel; "split": two, the first second
+            beside the whole run zoomed to +-max(2 deg, 1.1 max|e| after 1 s) (linear).
+        error_scale: The error axis: "symlog" (linear within +-1 deg, logarithmic beyond) or "linear";
+            default "symlog" for one panel, "linear" for "split" (whose zoom panel is always linear).
         decimate: Draw each line thinned to its min/max envelope over 1000 time bins (looks the same;
             ``False`` draws every sample, e.g. to zoom in interactively).
         title: The figure's title (default: the controller; "" for none; only on a new figure).
@@ -113,6 +123,8 @@ def plot_errors(result: SimulationResult, digit: str | None = None, path: PathAr
     result = check_result(result)
     digits = _digits(result, digit)
     split = check_choice("time_scale", time_scale, TIME_SCALES) == "split"
+    symlog = check_choice("error_scale", ("linear" if split else "symlog") if error_scale is None else error_scale,
+                          ("symlog", "linear")) == "symlog"
     _check_output(path, dpi)
     p = panels(ax, len(digits), 2 if split else 1, figsize=figsize, column=column, row_height=1.1,
                what="per digit: first second, whole run" if split else "one per digit",
@@ -131,6 +143,9 @@ def plot_errors(result: SimulationResult, digit: str | None = None, path: PathAr
                 a.axhline(sign * ERROR_BOUND_DEG, color="0.45", lw=0.7, ls="--", zorder=1.5)
             if split and col == 1:
                 a.set_ylim(-zoom, zoom)
+            elif symlog:
+                a.set_yscale("symlog", linthresh=ERROR_BOUND_DEG, linscale=1.0)
+                a.yaxis.set_major_formatter(FormatStrFormatter("%g"))  # 10, 1, 0: plain text, not mathtext
             apply_time_axis(a, axis, p.style, label=row == len(digits) - 1 or not p.created)
             a.grid(alpha=0.3, lw=0.5)
         p.axes[row, 0].set_ylabel(f"{name}\nerror (deg)", **p.style.fonts())
@@ -511,8 +526,8 @@ def start_plot_all(result: SimulationResult, folder: str | os.PathLike[str],
         result, folder, estimates, hand, limits, dpi: As for :func:`plot_all`.
         workers: Processes, this one included (default 2: one helper renders every file).
         here: This process also renders a share, in :meth:`PendingPlots.wait`.
-        busy: With `here`, the time this process spends on other work before it waits, in units of
-            one error figure's rendering (about 0.15 s): its share is that much smaller.
+        busy: With `here`, the time this process spends on other work before it waits, s (on the
+            machine of :data:`RENDER_COST_S`'s measurements): its share is that much smaller.
 
     Returns:
         The :class:`PendingPlots`; its ``wait()`` returns the paths.
@@ -525,13 +540,16 @@ def start_plot_all(result: SimulationResult, folder: str | os.PathLike[str],
     resolved = resolve_limits(result, hand, limits)
     if dpi is not None:
         check_number("dpi", dpi, DPI_RANGE)
-    jobs: list[tuple[str, Callable[[], Figure], float]] = []  # file, figure, relative cost (~panels)
+    cost = RENDER_COST_S
+    jobs: list[tuple[str, Callable[[], Figure], float]] = []  # file, figure, cost (s)
     for name in result.digits:
-        jobs.append((f"errors_{name}.png", lambda name=name: plot_errors(result, name), 1.0))
-        jobs.append((f"angles_{name}.png", lambda name=name: plot_angles(result, name, limits=resolved), 0.7))
-    jobs.append(("torques.png", lambda: plot_torques(result, limits=resolved), 0.5 * len(result.digits)))
+        jobs.append((f"errors_{name}.png", lambda name=name: plot_errors(result, name), cost["errors"]))
+        jobs.append((f"angles_{name}.png", lambda name=name: plot_angles(result, name, limits=resolved),
+                     cost["angles"]))
+    jobs.append(("torques.png", lambda: plot_torques(result, limits=resolved), cost["torques"] * len(result.digits)))
     if estimates is not None:
-        jobs.append(("estimates.png", lambda: plot_estimates(result, estimates), 0.55 * len(result.digits)))
+        jobs.append(("estimates.png", lambda: plot_estimates(result, estimates),
+                     cost["estimates"] * (len(result.digits) + 1)))
     targets = [figure_format(Path(folder) / file)[0] for file, _, _ in jobs]
     batch = start_jobs([lambda draw=draw, target=target: save_figure(draw(), target, dpi=dpi)
                         for (_, draw, _), target in zip(jobs, targets)], [cost for _, _, cost in jobs], workers,
