@@ -10,7 +10,7 @@ import pinocchio as pin
 import pytest
 
 from prosthand.config import GainsConfig, SimulateConfig
-from prosthand.control import Gains
+from prosthand.control import Gains, natural
 from prosthand.control.natural import (NaturalAdaptiveController, dual_matrices, flow_of_factors, log_cholesky,
                                        log_det_divergence, min_pseudo_inertia_eigenvalues, parameters_from_log_cholesky,
                                        parameters_from_pseudo_inertias,
@@ -167,11 +167,14 @@ def _reference_step(law, t, q, v, refs, state):
     return y @ pi + law.gains.KD * r, np.concatenate([flow_of_factors(u, w * rel).reshape(-1), [w_dot]])
 
 
+@pytest.mark.parametrize("compiled", [True, False])
 @pytest.mark.parametrize("trust_rate", [10.0, math.inf])
-def test_fused_step_equals_the_reference_formulas(hand, plan, rng, trust_rate):
-    """output()'s fused step gives the numbers of _factors, parameters_from_pseudo_inertias, dual_matrices and
-    flow_of_factors composed the slow way, on random physical states (w below, inside and above [0, 1], and
-    off-diagonal parameters large enough to take the exact bounds check), and returns fresh arrays."""
+def test_fused_step_equals_the_reference_formulas(hand, plan, rng, monkeypatch, trust_rate, compiled):
+    """output()'s step (the compiled kernel, or the numpy fused step) gives the numbers of _factors,
+    parameters_from_pseudo_inertias, dual_matrices and flow_of_factors composed the slow way, on random physical
+    states (w below, inside and above [0, 1], and off-diagonal parameters large enough to take the numpy step's
+    exact bounds check), and returns fresh arrays."""
+    monkeypatch.setattr(natural, "USE_COMPILED_STEP", compiled)
     law = NaturalAdaptiveController(hand, Gains.create(hand.nv, 0), geometry_prior(hand), trust_rate=trust_rate)
     kept, rising = None, 0
     for i, (w, error) in enumerate([(0.0, 1.0), (0.3, 1.0), (1.0, 1.0), (-0.4, 1.0), (1.7, 1.0), (0.9, 1.0),

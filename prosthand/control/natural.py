@@ -41,6 +41,9 @@ meets the full rate (w does not fall back). The law reads w clipped to [0, 1]: a
 stage weights are not all positive (the simulator's IMEX pair has one negative weight) overshoots the
 fast rise of w (measured on the paper's 20 s before the clip: w between -9 and 2.1), and a negative w
 would run the law backwards.
+
+The controller's step runs as one compiled kernel for all bodies (numba, :mod:`._natural_kernel`,
+compiled on the law's first step in each process), or as the numpy fused step: see ``USE_COMPILED_STEP``.
 """
 
 from __future__ import annotations
@@ -74,6 +77,12 @@ _OFF_ROWS = np.array([p[0] for p in _UPPER_POSITIONS])
 _OFF_COLS = np.array([p[1] for p in _UPPER_POSITIONS])
 _DIAG = np.arange(3)
 _LOG_BOUND = 150.0  # |alpha|, |d_i| beyond this: a factor whose square under- or overflows (J singular)
+USE_COMPILED_STEP = True
+"""Whether :meth:`NaturalAdaptiveController.output` runs its step as one compiled kernel (numba, module
+``prosthand.control._natural_kernel``, compiled on the law's first step in each process and cached on disk) or
+as the numpy fused step (False; also used whatever this flag when numba does not import). Both give the same
+numbers to rounding (tests/test_natural_kernel.py); the kernel makes the law's step about 2.5 times faster
+(benchmarks/bench_adaptation.py)."""
 
 
 def _linear_maps() -> dict[str, np.ndarray]:
@@ -286,6 +295,20 @@ class NaturalAdaptiveController(Controller):
         e_dot = q_dot_desired - v
         r = e_dot + lam * (q_desired - q)
         y = self._regressor(q, v, r, q_ddot_desired + lam * e_dot)
+        step = _compiled_step() if USE_COMPILED_STEP else None
+        if step is None:
+            return self._numpy_step(t, r, y, state)
+        n = self._n
+        w = min(max(float(state[n]), 0.0), 1.0)  # the integrator overshoots the rise of w (module docstring)
+        pi, out, bad = step(state[:n].reshape(-1, 10), r @ y, self.gamma, w, self._inv_sigma, self._rise,
+                            _LOG_BOUND)
+        if bad >= 0:
+            return self._numpy_step(t, r, y, state)  # its exact check raises, naming the body and the time
+        return y @ pi + self._KD * r, out
+
+    def _numpy_step(self, t: float, r: np.ndarray, y: np.ndarray, state: np.ndarray):
+        """output()'s step in numpy, from r (nv,) and the regressor y (nv, 10 nv): the reference of the compiled
+        kernel and its fallback without numba (tests/test_natural_kernel.py compares them)."""
         # _pseudo_factors, _parameters and _flow fused into fewer numpy calls (their per-call overhead, not
         # arithmetic, is the cost on 4x4 matrices); the same numbers (tests/test_natural.py checks them).
         n, m = self._n, self._step
@@ -343,6 +366,17 @@ class NaturalAdaptiveController(Controller):
             return 0.0
         target = 1.0 / (1.0 + math.sqrt(float((rel * rel).sum(axis=(1, 2)).max())) * self._inv_sigma)
         return self._rise * (target - w) if target > w else 0.0
+
+
+@functools.cache
+def _compiled_step():
+    """The compiled kernel of output()'s step (:func:`._natural_kernel.natural_step`: compiled, or loaded from
+    numba's disk cache, on this first call: the natural law's first step), None when numba does not import."""
+    try:
+        from ._natural_kernel import natural_step
+    except ImportError:
+        return None
+    return natural_step()
 
 
 def _rate(key: str, value, largest: float) -> float:
