@@ -148,5 +148,50 @@ def test_a_state_that_leaves_the_cone_stops_naming_the_body_and_time(hand, law):
     state[10 * 5 + 2] = 900.0  # body 5's d2: e^900 overflows, J infinite
     plan = excitation_plan(hand, 10.0, candidates=2)
     ref = [x[0] for x in plan.sample(0.25)]
-    with pytest.raises(SimulationError, match=f"body '{hand.body_names[5]}' left the physical set at t = 0.25 s"):
+    where = f"body '{hand.body_names[5]}' left the physical set at t = 0.25 s"
+    with pytest.raises(SimulationError, match=where) as err:
         law.output(0.25, np.array(plan.center), np.zeros(hand.nv), *ref, state)
+    # the law's own knobs: with the information metric it has no gamma
+    assert "gains.information_rate" in str(err.value) and "gamma" not in str(err.value)
+    assert err.value.time == 0.25
+
+
+def test_barrier_weight_follows_the_slowest_rate_within_its_spread(hand, allegro):
+    """Per digit, c_d = barrier * max(lambda_min, lambda_max / barrier_spread) over the base rates at the prior:
+    the non-zero generalized eigenvalues of (Q_d, H_d) (H_d the log-det Hessian, built forward column by column,
+    independently of the law's inverse-Hessian form). The paper's hand spreads its rates over 1e6 at most (its
+    weights are about the slowest rates'); the Allegro hand's over 1e9 and more, where the floor holds."""
+    from scipy.linalg import eigh
+
+    for model, on_allegro in ((hand, False), (allegro, True)):
+        law = build_controller(model, SimulateConfig(controller="composite-natural"))
+        k, info = excitation_information(model)
+        q_metric = information_metric(k, info)
+        prior = parameters_from_log_cholesky(law.theta0)
+        n = model.n_parameters
+        h = np.array([_log_det_hessian_times(prior, e) for e in np.eye(n)])
+        for bodies, idx, *_, weight in law._blocks:
+            q_d, h_d = q_metric[np.ix_(idx, idx)], h[np.ix_(idx, idx)]
+            rank = int(np.sum(np.linalg.eigvalsh(q_d) > 1e-9 * np.abs(q_d).max()))
+            rates = eigh(q_d, 0.5 * (h_d + h_d.T), eigvals_only=True)[-rank:]
+            spread = rates[-1] / rates[0]
+            expected = law.barrier * max(rates[0], rates[-1] / law.barrier_spread)
+            np.testing.assert_allclose(weight, expected, rtol=1e-6)
+            if on_allegro:  # the floor: far above the slowest rate's weight
+                assert spread > 1e9 and weight > 100 * law.barrier * rates[0], (spread, weight)
+            else:  # within 5 % of the slowest rate's weight
+                assert spread < 1.05 * law.barrier_spread and weight < 1.05 * law.barrier * rates[0], (spread, weight)
+
+
+def test_stays_physical_on_the_allegro_hand(allegro):
+    """The Allegro hand (nine of its sixteen bodies on the boundary of the physical set, its base rates spread
+    over 1e9 to 1e11): 0.6 s of a 3 s excitation plan from the geometry prior, every logged body's smallest
+    pseudo-inertia eigenvalue above 1e-6 of its prior's (a barrier weighted by the slowest rate alone let the
+    thumb's bodies fall to 1e-11 of it within 11 ms, and the run overflowed at 0.5 s)."""
+    law = build_controller(allegro, SimulateConfig(controller="composite-natural"))
+    plan = excitation_plan(allegro, 3.0)
+    res = simulate(allegro, law, plan, SimulationOptions(duration=0.6, q0=tuple(plan.center), output_rate=500.0))
+    assert res.t[-1] == pytest.approx(0.6)
+    pis = law.estimate(res.state)
+    smallest = np.linalg.eigvalsh(pseudo_inertias(pis.reshape(-1)).reshape(len(pis), -1, 4, 4))[..., 0]
+    assert np.all(smallest > 1e-6 * smallest[0]), (smallest / smallest[0]).min()

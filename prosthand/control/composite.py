@@ -33,7 +33,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from ..errors import ConfigError
+from ..errors import ConfigError, SimulationError
 from .adaptive import AdaptiveController
 from .base import Gains, LinearPart, torque_jacobians
 from .natural import (DEFAULT_GAMMA, DEFAULT_TRUST_RATE, NaturalAdaptiveController, _factors, _rate,
@@ -46,9 +46,12 @@ DEFAULT_FILTER_RATE = 5.0
 """lambda_f, 1/s: the filters' bandwidth (above the excitation plan's highest frequency, 1 Hz)."""
 DEFAULT_BARRIER = 0.01
 """The composite natural law's final barrier weight, relative to its information metric's slowest base rate at
-the prior (see the class)."""
+the prior (floored at the fastest over DEFAULT_BARRIER_SPREAD; see the class)."""
 DEFAULT_BARRIER_BOOST = 1e3
 """The composite natural law's barrier weight at the start over its final one (it decays from there)."""
+DEFAULT_BARRIER_SPREAD = 1e6
+"""The largest ratio of a digit's fastest base rate to its slowest (lambda_max / lambda_min of Lam P at the prior)
+the barrier's weight follows; on a digit spread wider, the weight is set by lambda_max / spread (see the class)."""
 DEFAULT_BARRIER_TIME = 2.0
 """s: the time constant of the barrier weight's decay."""
 DEFAULT_PREDICTION_GAIN = 100.0
@@ -198,8 +201,14 @@ class CompositeNaturalController(NaturalAdaptiveController):
     closed form (H^-1 x = pi(J G(x) J)); so c may be tiny without an ill-conditioned solve (Q + c H itself has a
     condition number near 1e18), and the rate is carried to the log-Cholesky state exactly.
 
-    The barrier's weight decays: c_d(t) = barrier (1 + barrier_boost e^(-t / barrier_time)) lambda_min(Lam P)
-    at the prior. Large at first, it keeps the bodies away from the boundary while the x3 prior's transient
+    The barrier's weight decays: c_d(t) = barrier (1 + barrier_boost e^(-t / barrier_time)) s_d, s_d the slowest
+    rate lambda_min(Lam P) at the prior, but not below lambda_max(Lam P) / barrier_spread. The floor matters on a
+    digit whose rates spread wider than barrier_spread (1e6; the paper's digits spread 7.5e5 to 1.03e6, so it
+    raises one weight there by 3 %; the Allegro hand's spread 6e9 to 8e10). There a weight from lambda_min
+    alone (1.3e-13 on the Allegro thumb, against 5e-10 to 1.4e-9 on the paper's digits) hardly bounds the
+    flow's log-det speed (|pi'|_H up to about |y_b| / (2 sqrt(c Lam)) per base direction): two thumb bodies fell
+    to 4e-8 and 4e-11 of their prior's smallest eigenvalue within 11 ms, and a factor overflowed at 0.5 s.
+    Large at first, the weight keeps the bodies away from the boundary while the x3 prior's transient
     throws the least-squares directions about (with a small weight from the start the bodies of three digits
     came within 1e-3 of singular and then hardly moved: 96 % worst base error after 30 s); small later, it lets
     the base parameters converge at the least-squares rates (0.23 % worst after 30 s of the excitation plan
@@ -212,7 +221,8 @@ class CompositeNaturalController(NaturalAdaptiveController):
 
     Args: as :class:`~prosthand.control.natural.NaturalAdaptiveController` (gamma and trust_rate serve only
     without `information`), plus filter_rate (lambda_f, 1/s), prediction_gain (kappa >= 0), information (Q,
-    (10 nv, 10 nv) symmetric PSD, or None), barrier (>= 0), barrier_boost (>= 0), barrier_time (s, > 0).
+    (10 nv, 10 nv) symmetric PSD, or None), barrier (>= 0), barrier_boost (>= 0), barrier_time (s, > 0),
+    barrier_spread (> 0; inf: the slowest rate alone).
 
     State: each body's log-Cholesky parameters, then the trust factor (without `information`) or the
     barrier's clock (elapsed time, s, with it), then the filter's.
@@ -224,11 +234,13 @@ class CompositeNaturalController(NaturalAdaptiveController):
                  trust_rate: float = DEFAULT_TRUST_RATE, filter_rate: float = DEFAULT_FILTER_RATE,
                  prediction_gain: float = DEFAULT_PREDICTION_GAIN, information=None,
                  barrier: float = DEFAULT_BARRIER, barrier_boost: float = DEFAULT_BARRIER_BOOST,
-                 barrier_time: float = DEFAULT_BARRIER_TIME) -> None:
+                 barrier_time: float = DEFAULT_BARRIER_TIME, barrier_spread: float = DEFAULT_BARRIER_SPREAD) -> None:
         super().__init__(hand, gains, pi0, gamma=gamma, trust_rate=trust_rate)
         self.filter = RegressorFilter(hand, filter_rate)
         self.kappa = _gain("gains.prediction_gain", prediction_gain)
         self._blocks = None
+        self.barrier = _gain("barrier", barrier)
+        self.barrier_spread = _rate("barrier_spread", barrier_spread, math.inf)
         if information is not None:
             q = np.asarray(information, dtype=float)
             if q.shape != (self._n, self._n) or not np.all(np.isfinite(q)):
@@ -236,7 +248,6 @@ class CompositeNaturalController(NaturalAdaptiveController):
                                   q.shape)
             self._blocks = []
             h_inv = self._inverse_hessians(self._factors0())
-            weight = _gain("barrier", barrier)
             for joints in hand.digits.values():
                 bodies = np.array(joints)
                 idx = (10 * bodies[:, None] + np.arange(10)[None, :]).reshape(-1)
@@ -244,8 +255,9 @@ class CompositeNaturalController(NaturalAdaptiveController):
                 keep = lam > 1e-9 * lam.max()
                 basis = vec[:, keep].reshape(bodies.size, 10, -1)  # T_R: Q's range, (bodies, 10, nbase)
                 p0 = np.einsum("kia,kij,kjb->ab", basis, h_inv[bodies], basis)
-                smallest = float(np.min(np.linalg.eigvals(lam[keep][:, None] * p0).real))
-                self._blocks.append((bodies, idx, basis, lam[keep], weight * smallest))
+                rates = np.linalg.eigvals(lam[keep][:, None] * p0).real
+                slowest = max(float(rates.min()), float(rates.max()) / self.barrier_spread)
+                self._blocks.append((bodies, idx, basis, lam[keep], self.barrier * slowest))
             self._pad = _padded(self._blocks, self._n, self.nv)
             self.state_names[self._n] = "barrier_clock"
         self._own = self._n + 1
@@ -280,6 +292,25 @@ class CompositeNaturalController(NaturalAdaptiveController):
         out[:-1] = self._theta_rates(u, covector[None], self._boost(state[own - 1]))[0]
         out[-1] = 1.0  # the barrier's clock
         return tau, np.concatenate([out, d_filter])
+
+    BLOW_UP_HINT = ("lower gains.information_rate, or give the law a stronger barrier: CompositeNaturalController's "
+                    "barrier, barrier_boost or barrier_spread")
+    """What a run whose estimate left the physical set numerically should change (with the information metric the
+    law has no gamma: the natural law's hint would name a knob it does not use)."""
+
+    def _pseudo_factors(self, t: float, state: np.ndarray) -> np.ndarray:
+        """As the natural law's, with this law's own knobs in the error (:attr:`BLOW_UP_HINT`)."""
+        try:
+            return super()._pseudo_factors(t, state)
+        except SimulationError as error:
+            if self._blocks is None:  # the natural law's closed form: gains.gamma is the knob
+                raise
+            theta = state[:self._n].reshape(-1, 10)
+            k = int(np.argmax(np.nan_to_num(np.abs(theta[:, :4]), nan=np.inf).max(axis=1)))
+            raise SimulationError(f"the composite natural law's estimate of body '{self.body_names[k]}' left the "
+                                  f"physical set at t = {t:.6g} s (log-Cholesky parameters {theta[k].tolist()}): a "
+                                  f"factor of its pseudo-inertia under- or overflowed ({self.BLOW_UP_HINT})",
+                                  time=error.time) from None
 
     def _boost(self, elapsed: float) -> float:
         """c(t) / c: the barrier's weight over its final one after `elapsed` seconds (never increasing)."""
