@@ -9,7 +9,9 @@ paper's scenario, with the hand's limits) with ``workers=1`` and ``workers=2``, 
 each kind of figure alone (build, then render to PNG bytes; CPU time of this process). Every number
 is the median of ``--repeats`` runs (wall time, ``time.perf_counter``). The target, reported and not
 asserted: all files (``write_simulation`` with ``workers=2``) within the simulation's own wall time
-plus one second.
+plus one second. matplotlib is imported before anything is timed here: a fresh ``prosthand simulate``
+also pays its import and first figure (in a helper forked before the simulation, where it can),
+which ``bench_run_files.py`` measures end to end.
 
 Usage::
 

@@ -14,7 +14,9 @@ complete, ``prosthand-run.json`` saying which run the folder holds and whether i
 
 from __future__ import annotations
 
+import functools
 import json
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +31,7 @@ from .run_folder import RECORD, RunFolder
 from .simulation import ERROR_BOUND_DEG, SimulationResult
 
 __all__ = ["summary", "limit_report", "describe", "simulation_outputs", "estimate_output_bytes",
-           "write_simulation", "summary_bytes", "simulate_to_folder", "FolderRun", "SCENE_FPS", "scene_fps"]
+           "write_simulation", "plot_helpers", "summary_bytes", "simulate_to_folder", "FolderRun", "SCENE_FPS", "scene_fps"]
 
 SCENE_FPS = 30.0  # the animation's frame rate, lowered for long runs to stay within the scene's frame limit
 ESTIMATES_RATE = 10.0  # Hz: estimates.csv's rows (the estimates at the output rate, in full, are in results.npz)
@@ -123,7 +125,7 @@ def scene_fps(duration: float) -> float:
 
 
 def write_simulation(folder: RunFolder, result: SimulationResult, info: dict[str, Any], estimates, hand: Hand, *,
-                     scene: bool = True, workers: int = 1) -> list[Path]:
+                     scene: bool = True, workers: int = 1, helpers=None) -> list[Path]:
     """Write every output file of a finished run into `folder` (each atomically, each recorded).
 
     The results (``results.npz``, ``results.csv``, ``estimates.csv`` at :data:`ESTIMATES_RATE` Hz with
@@ -136,17 +138,23 @@ def write_simulation(folder: RunFolder, result: SimulationResult, info: dict[str
             forked helpers render plots (see ``workers`` of :func:`prosthand.plots.plot_all`: only
             where forking is safe; the files are the same either way) while this process writes the
             results and the scene, then its own share of the plots.
+        helpers: A :class:`prosthand._workers.Standby` of :func:`plot_helpers` (forked before the
+            simulation, matplotlib imported): it renders every plot while this process writes the rest
+            (`workers` is then unused). ``None`` or an empty one: as `workers` says.
 
     Returns:
         The paths written: the results, the plots, the scene.
     """
-    from .plots import start_plot_all
-
     rows = result.t.size
     with_scene = scene and rows > 1
-    busy = (0.17 if with_scene else 0.0) + rows * 1.2e-4  # s (bench_plots.py): the scene, the data at ~0.12 ms a row
-    with start_plot_all(result, folder.folder, estimates, hand=hand, workers=workers, here=True,
-                        busy=busy) as plots:
+    if helpers:
+        pending = helpers.start((result, folder.folder, estimates))  # the plots, while the rest is written here
+    else:
+        from .plots import start_plot_all
+
+        busy = (0.17 if with_scene else 0.0) + rows * 1.2e-4  # s (bench_plots.py): the scene, the data, 0.12 ms a row
+        pending = start_plot_all(result, folder.folder, estimates, hand=hand, workers=workers, here=True, busy=busy)
+    with pending as plots:
         written = [folder.record(result.save(folder.path("results.npz"))),
                    folder.record(result.to_csv(folder.path("results.csv")))]
         if result.state.size:
@@ -163,6 +171,33 @@ def write_simulation(folder: RunFolder, result: SimulationResult, info: dict[str
     summary_path = folder.path("summary.json")
     info["outputs"] = [str(p) for p in [*written, summary_path, folder.folder / RECORD]]
     return written
+
+
+def plot_helpers(hand: Hand, workers: int):
+    """A helper forked now (where forking is safe, and `workers` >= 2; else none) that imports matplotlib and
+    renders a first figure while this process simulates, then renders :func:`~prosthand.plots.plot_all`'s
+    files for :func:`write_simulation` across `workers` processes (itself and one it forks then, warmed up
+    already); if it fails, this process renders them all. A :class:`prosthand._workers.Standby`: use it as a
+    context manager, which kills and reaps the helper (and its own helper) on any exit. The environment variable ``PROSTHAND_PREFORK=0`` forks none (the plots are
+    then rendered after the simulation, as :func:`write_simulation` without helpers: what
+    ``benchmarks/bench_run_files.py`` compares against)."""
+    from ._workers import Standby
+
+    wanted = workers >= 2 and os.environ.get("PROSTHAND_PREFORK", "1") != "0"
+    return Standby(workers if wanted else 0, functools.partial(_plot_jobs, hand), warm=_warm_plots)
+
+
+def _plot_jobs(hand: Hand, payload) -> tuple[list, list[float], list[Path]]:
+    from .plots._run import plot_all_jobs
+
+    result, folder, estimates = payload
+    return plot_all_jobs(result, folder, estimates, hand=hand)
+
+
+def _warm_plots() -> None:
+    from .plots._run import warm_up
+
+    warm_up()
 
 
 def summary_bytes(info: dict[str, Any]) -> bytes:
@@ -206,7 +241,9 @@ def simulate_to_folder(hand: Hand, config: SimulateConfig = SimulateConfig(), ou
         report: Called with ``(info, estimates)`` once the simulation is done, before the files
             are written (the command line prints its table there).
         workers: Processes writing the files (see :func:`write_simulation`; default 1, this process
-            alone: a library does not fork its caller unasked; ``prosthand simulate`` uses 2).
+            alone: a library does not fork its caller unasked; ``prosthand simulate`` uses 2). With 2
+            or more, a helper is forked before the simulation (:func:`plot_helpers`) and renders the
+            plots (with `workers` processes) while this process writes the other files.
 
     Raises:
         OutputError: The folder cannot be used (nothing in it changed then) or a file cannot be written.
@@ -215,7 +252,8 @@ def simulate_to_folder(hand: Hand, config: SimulateConfig = SimulateConfig(), ou
     """
     experiment = assemble(hand, config)  # every check that needs no simulation, before the folder is touched
     with RunFolder(out, simulation_outputs(hand, config, scene=scene), command="simulate", final="summary.json",
-                   bytes_needed=estimate_output_bytes(hand, config), metadata={"config": config.to_dict()}) as folder:
+                   bytes_needed=estimate_output_bytes(hand, config), metadata={"config": config.to_dict()}) as folder, \
+            plot_helpers(hand, workers) as helpers:  # forked now: matplotlib's import and first figure meanwhile
         try:
             outcome = experiment.run(progress)
         except SimulationError as exc:
@@ -223,7 +261,7 @@ def simulate_to_folder(hand: Hand, config: SimulateConfig = SimulateConfig(), ou
         info, estimates = describe(outcome, hand, config)
         if report is not None:
             report(info, estimates)
-        write_simulation(folder, outcome.result, info, estimates, hand, scene=scene, workers=workers)
+        write_simulation(folder, outcome.result, info, estimates, hand, scene=scene, workers=workers, helpers=helpers)
         folder.complete(summary_bytes(info))
     return FolderRun(outcome, info, estimates, folder.files)
 

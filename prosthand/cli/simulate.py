@@ -33,7 +33,7 @@ from ..outputs import describe, simulate_to_folder
 from .._files import output_path
 from . import check_stop, natural_number, positive_number
 
-FILE_WORKERS = 2  # processes writing the output files: plots rendered in a forked helper meanwhile (where safe)
+FILE_WORKERS = 2  # plot processes: a helper forked before the simulation (where safe) and one it forks for the files
 
 
 def mass_scale(text: str) -> float | dict[str, float]:

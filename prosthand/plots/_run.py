@@ -536,6 +536,21 @@ def start_plot_all(result: SimulationResult, folder: str | os.PathLike[str],
         InputError: Not a result, bad limits or dpi. OutputError: `folder` missing, or a file there that
             is not a regular one (both checked before any rendering starts).
     """
+    jobs, costs, targets = plot_all_jobs(result, folder, estimates, hand=hand, limits=limits, dpi=dpi)
+    return PendingPlots(start_jobs(jobs, costs, workers, here=here, busy=busy), targets)
+
+
+def plot_all_jobs(result: SimulationResult, folder: str | os.PathLike[str],
+                  estimates: tuple[list[str], np.ndarray, np.ndarray] | None, *, hand: Any = None,
+                  limits: JointLimits | None = None, dpi: float | None = None
+                  ) -> tuple[list[Callable[[], Path]], list[float], list[Path]]:
+    """:func:`plot_all`'s files as jobs: ``(jobs, costs, targets)``, job ``k`` rendering and writing ``targets[k]``
+    (and returning it) at a cost of about ``costs[k]`` s. The same arguments give the same list, in any process
+    (what :class:`prosthand._workers.Standby`'s helpers rely on).
+
+    Raises:
+        As :func:`start_plot_all`, before any rendering.
+    """
     result = check_result(result)
     resolved = resolve_limits(result, hand, limits)
     if dpi is not None:
@@ -551,7 +566,18 @@ def start_plot_all(result: SimulationResult, folder: str | os.PathLike[str],
         jobs.append(("estimates.png", lambda: plot_estimates(result, estimates),
                      cost["estimates"] * (len(result.digits) + 1)))
     targets = [figure_format(Path(folder) / file)[0] for file, _, _ in jobs]
-    batch = start_jobs([lambda draw=draw, target=target: save_figure(draw(), target, dpi=dpi)
-                        for (_, draw, _), target in zip(jobs, targets)], [cost for _, _, cost in jobs], workers,
-                       here=here, busy=busy)
-    return PendingPlots(batch, targets)
+    return ([lambda draw=draw, target=target: save_figure(draw(), target, dpi=dpi)
+             for (_, draw, _), target in zip(jobs, targets)], [cost for _, _, cost in jobs], targets)
+
+
+def warm_up() -> None:
+    """Render a small figure with text to PNG in memory: what a process's first figure pays once (the fonts
+    loaded, the canvas set up), paid ahead (e.g. by a helper forked before a simulation)."""
+    from ._figure import render_figure
+
+    figure = Figure(figsize=(1.0, 0.5))
+    axes = figure.add_subplot()
+    axes.plot([0.0, 1.0], [0.0, 1.0], label="warm")
+    axes.set_xlabel("t (s)")
+    axes.legend()
+    render_figure(figure, "png")
