@@ -100,3 +100,14 @@ def test_simulate_runs_a_plant_object_as_the_sampled_path_does(hand):
     assert np.degrees(np.abs(pick(by_hand) - pick(by_plant))).max() < 1e-6
     with pytest.raises(ConfigError, match="sampled"):
         simulate(MujocoPlant(hand), controller, plan, SimulationOptions(duration=0.1))
+
+
+def test_mujoco_is_imported_only_for_its_plant():
+    import subprocess
+    import sys
+
+    code = ("import sys, prosthand.plants as p, prosthand.simulation, prosthand.outputs; "
+            "assert 'mujoco' not in sys.modules; p.MujocoPlant; assert 'mujoco' in sys.modules; "
+            "from prosthand.plants import Rod, ContactSample")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr

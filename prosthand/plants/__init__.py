@@ -9,6 +9,17 @@ control (zero-order hold), giving a :class:`~prosthand.simulation.SimulationResu
 from .base import Plant
 from .free_motion import FreeMotionPlant
 from .loop import run_sampled
-from .mujoco_plant import ContactSample, MujocoPlant, Rod
 
 __all__ = ["Plant", "FreeMotionPlant", "MujocoPlant", "Rod", "ContactSample", "run_sampled"]
+
+_MUJOCO_NAMES = ("ContactSample", "MujocoPlant", "Rod")
+
+
+def __getattr__(name: str):
+    """The MuJoCo plant's names, imported on first use (importing mujoco costs about 0.2 s, which a run
+    without contact need not pay)."""
+    if name in _MUJOCO_NAMES:
+        from . import mujoco_plant
+
+        return getattr(mujoco_plant, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
