@@ -103,10 +103,11 @@ def test_hand_written_loop_matches_the_adaptive_law(hand, rng, closed_loop_modul
     ("bench_adaptation.py", "results", {"law", "us_per_step_median", "ratio_to_gradient"}),
     ("bench_any_urdf.py", "results", {"plan", "params", "n_parameters", "worst_err_after_1s_deg", "steps"}),
     ("bench_grasp.py", "runs", {"name", "wall_s", "steps", "real_time_factor", "held"}),
+    ("bench_run_files.py", "variants", {"name", "total_s", "startup_s", "simulation_s", "files_s", "cpu_s"}),
 ])
 def test_the_newer_benchmarks_print_their_json(script, rows, keys):
-    """The controller-step, any-URDF and grasp benchmarks (bench_plots and bench_sweep take longer: their
-    parts are tested by the plots' and the sweep's own tests)."""
+    """The controller-step, any-URDF, grasp and end-to-end files benchmarks (bench_plots and bench_sweep take
+    longer: their parts are tested by the plots' and the sweep's own tests)."""
     document = _run(script)
     assert MACHINE_KEYS <= set(document["machine"]) and document[rows]
     for row in document[rows]:
