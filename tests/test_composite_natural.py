@@ -156,6 +156,33 @@ def test_a_state_that_leaves_the_cone_stops_naming_the_body_and_time(hand, law):
     assert err.value.time == 0.25
 
 
+def test_a_degenerate_estimate_inside_the_bounds_stops_naming_the_body_and_time(hand, law):
+    """A body whose factor spans tens of decades (scale and one axis huge, within the log bound): the metric's
+    solve breaks down before the bound is reached; a named SimulationError, not a numpy error."""
+    from prosthand.errors import SimulationError
+
+    q = np.zeros(hand.nv)
+    for alpha, d1 in ((60.0, 60.0), (90.0, 90.0)):
+        state = law.initial_state()
+        state[10 * 3] = alpha
+        state[10 * 3 + 1] = d1
+        with pytest.raises(SimulationError, match=f"body '{hand.body_names[3]}' degenerated at t = 0.1 s") as err:
+            law.output(0.1, q, q, q + 0.1, q, q, state)
+        assert err.value.time == 0.1 and "gains.information_rate" in str(err.value)
+
+
+def test_an_information_metric_without_a_digit_is_refused(hand, law):
+    from prosthand.control.composite import CompositeNaturalController
+    from prosthand.errors import ConfigError
+
+    metric = np.eye(hand.n_parameters)
+    thumb = np.array(hand.digits["thumb"])
+    idx = (10 * thumb[:, None] + np.arange(10)).reshape(-1)
+    metric[np.ix_(idx, idx)] = 0.0
+    with pytest.raises(ConfigError, match="zero on digit 'thumb'"):
+        CompositeNaturalController(hand, law.gains, law.pi0, information=metric)
+
+
 def test_barrier_weight_follows_the_slowest_rate_within_its_spread(hand, allegro):
     """Per digit, c_d = barrier * max(lambda_min, lambda_max / barrier_spread) over the base rates at the prior:
     the non-zero generalized eigenvalues of (Q_d, H_d) (H_d the log-det Hessian, built forward column by column,

@@ -248,10 +248,14 @@ class CompositeNaturalController(NaturalAdaptiveController):
                                   q.shape)
             self._blocks = []
             h_inv = self._inverse_hessians(self._factors0())
-            for joints in hand.digits.values():
+            for digit, joints in hand.digits.items():
                 bodies = np.array(joints)
                 idx = (10 * bodies[:, None] + np.arange(10)[None, :]).reshape(-1)
                 lam, vec = np.linalg.eigh(0.5 * (q[np.ix_(idx, idx)] + q[np.ix_(idx, idx)].T))
+                if not lam.max() > 0:
+                    raise ConfigError("information", f"the metric is zero on digit '{digit}' (expected a "
+                                      "symmetric positive semi-definite matrix with some information on every digit)",
+                                      float(lam.max()))
                 keep = lam > 1e-9 * lam.max()
                 basis = vec[:, keep].reshape(bodies.size, 10, -1)  # T_R: Q's range, (bodies, 10, nbase)
                 p0 = np.einsum("kia,kij,kjb->ab", basis, h_inv[bodies], basis)
@@ -289,7 +293,7 @@ class CompositeNaturalController(NaturalAdaptiveController):
             w = min(max(state[own - 1], 0.0), 1.0)  # clipped as in the natural law
             return tau, np.concatenate([self._flow(u, covector, w), d_filter])
         out = np.empty(own)
-        out[:-1] = self._theta_rates(u, covector[None], self._boost(state[own - 1]))[0]
+        out[:-1] = self._checked_rates(t, u, covector[None], self._boost(state[own - 1]))[0]
         out[-1] = 1.0  # the barrier's clock
         return tau, np.concatenate([out, d_filter])
 
@@ -341,8 +345,27 @@ class CompositeNaturalController(NaturalAdaptiveController):
         ts = np.zeros((nb, ns))
         ts[:, :n] = np.einsum("jkp,kpt->jkt", y.reshape(nb, nb, 10), self._parameter_jacobian(u)).reshape(nb, n)
         sv = np.zeros((ns, nb))
-        sv[:n] = -self._theta_rates(u, y, self._boost(state[self._own - 1])).T  # column j: theta' of Y_j
+        sv[:n] = -self._checked_rates(t, u, y, self._boost(state[self._own - 1])).T  # column j: theta' of Y_j
         return tau, s_dot, LinearPart(Tq=Tq, Tv=Tv, Ts=ts, Sq=sv * lam, Sv=sv)
+
+    def _checked_rates(self, t: float, u: np.ndarray, covectors: np.ndarray, boost: float) -> np.ndarray:
+        """:meth:`_theta_rates`, or a SimulationError naming the body (the one whose factor's diagonal spans the
+        most decades: the most nearly singular) and the time when the solve fails or its rates are not finite
+        (an estimate degenerating before its log-Cholesky parameters reach their bound)."""
+        try:
+            with np.errstate(all="ignore"):
+                rates = self._theta_rates(u, covectors, boost)
+            if np.all(np.isfinite(rates)):
+                return rates
+        except np.linalg.LinAlgError:
+            pass
+        with np.errstate(all="ignore"):
+            logs = np.log(np.abs(np.diagonal(u, axis1=1, axis2=2)))
+        k = int(np.argmax(np.nan_to_num(logs.max(axis=1) - logs.min(axis=1), nan=np.inf, posinf=np.inf)))
+        raise SimulationError(f"the composite natural law's estimate of body '{self.body_names[k]}' degenerated at "
+                              f"t = {t:.6g} s (its metric's solve failed or gave non-finite rates; the diagonal of its "
+                              f"pseudo-inertia's factor spans {np.ptp(logs[k]) / math.log(10):.3g} decades): "
+                              f"{self.BLOW_UP_HINT}", time=t)
 
     def _theta_rates(self, u: np.ndarray, covectors: np.ndarray, boost: float = 1.0) -> np.ndarray:
         """(m, 10 n) log-Cholesky rates for each of the covectors (m, 10 n): pi' = (c H + Q)^-1 y, solved in each

@@ -339,7 +339,7 @@ class NaturalAdaptiveController(Controller):
         rise (w >= 1: the target is at most 1)."""
         if self._inv_sigma == 0.0 or w >= 1.0:
             return 0.0
-        squares = np.vecdot(rel, rel).tolist()
+        squares = np.einsum("ij,ij->i", rel, rel).tolist()  # (np.vecdot needs numpy >= 2)
         largest = max(squares) if math.isfinite(sum(squares)) else math.nan  # a NaN or inf propagates, as in numpy
         target = 1.0 / (1.0 + math.sqrt(largest) * self._inv_sigma)
         return self._rise * (target - w) if target > w else 0.0
