@@ -197,7 +197,11 @@ def _fork(body: Callable[[], object]) -> int | None:
             pass
         finally:
             os._exit(status)
-    signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+    try:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)  # a signal held meanwhile is handled here
+    except BaseException:  # e.g. Ctrl-C's KeyboardInterrupt: the caller never learns the pid, so no helper is left
+        _kill(pid, group=True)
+        raise
     return pid
 
 
@@ -252,20 +256,28 @@ class Standby:
     """
 
     def __init__(self, workers: int, build: Build, warm: Callable[[], object] | None = None) -> None:
-        self._build, self._pid, self._link = build, None, None
+        self._build, self._helper = build, _Helper()
         if workers < 1 or not can_fork():
             return
-        mine, theirs = socket.socketpair()
-        pid = _fork(lambda: _stand_by(theirs, mine, build, warm, workers))
-        theirs.close()
-        if pid is None:
-            mine.close()
+        try:
+            mine, theirs = socket.socketpair()
+        except OSError:  # e.g. no descriptor left: no helper, the jobs run here
             return
-        _group(pid)
-        self._pid, self._link = pid, mine
+        try:
+            pid = _fork(lambda: _stand_by(theirs, mine, build, warm, workers))
+            if pid is None:
+                mine.close()
+                return
+            self._helper.pid, self._helper.link = pid, mine
+            _group(pid)
+        except BaseException:  # a signal between the fork and here: no helper may be left behind
+            self._helper.stop()
+            raise
+        finally:
+            theirs.close()
 
     def __bool__(self) -> bool:
-        return self._pid is not None
+        return self._helper.pid is not None
 
     def start(self, payload: Any) -> "StandbyBatch":
         """Send `payload` to the helper (from a thread: this process goes on meanwhile), which runs the jobs.
@@ -273,18 +285,21 @@ class Standby:
         Returns:
             The :class:`StandbyBatch` to wait on (the jobs run in this process if there is no helper).
         """
-        sender = None
-        if self._pid is not None:  # pickled first: a payload that cannot be leaves the helper to close()
-            data = pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL)
-            sender = threading.Thread(target=_send, args=(self._link, data), daemon=True)
-            sender.start()
-        pid, link, self._pid, self._link = self._pid, self._link, None, None
-        return StandbyBatch(self._build, payload, pid, link, sender)
+        helper = self._helper
+        if helper.pid is not None:
+            try:
+                data = pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL)
+            except Exception:  # noqa: BLE001 - e.g. out of memory: no helper, the jobs run here
+                helper.stop()
+            else:
+                helper.sender = threading.Thread(target=_send, args=(helper.link, data), daemon=True)
+                helper.sender.start()
+        return StandbyBatch(self._build, payload, helper)
 
     def close(self) -> None:
-        """Kill and reap the helper if it was given no work."""
-        _stop(self._pid, self._link, None)
-        self._pid = self._link = None
+        """Kill and reap the helper unless its batch has (shared with :class:`StandbyBatch`: whichever closes
+        first stops it, so a signal between :meth:`start` and the batch's own ``with`` leaves none behind)."""
+        self._helper.stop()
 
     def __enter__(self) -> "Standby":
         return self
@@ -296,9 +311,8 @@ class Standby:
 class StandbyBatch:
     """The jobs of :meth:`Standby.start` under way in the helper. A context manager, as :class:`Batch`."""
 
-    def __init__(self, build: Build, payload: Any, pid: int | None, link: socket.socket | None,
-                 sender: threading.Thread | None) -> None:
-        self._build, self._payload, self._pid, self._link, self._sender = build, payload, pid, link, sender
+    def __init__(self, build: Build, payload: Any, helper: "_Helper") -> None:
+        self._build, self._payload, self._helper = build, payload, helper
         self._started = time.monotonic()
 
     def wait(self) -> Any:
@@ -311,10 +325,12 @@ class StandbyBatch:
             Whatever `build` or a job raises in this process.
         """
         try:
-            if self._pid is not None:
+            helper = self._helper
+            if helper.pid is not None:
                 deadline = time.monotonic() + max(_WAIT_AT_LEAST_S, 10 * (time.monotonic() - self._started))
-                ok = _wait(self._pid, deadline, group=True)
-                reply = _receive(self._link, deadline) if ok else b""
+                ok = _wait(helper.pid, deadline, group=True)
+                helper.pid = None  # reaped (killed with its group first if it failed): never signalled again
+                reply = _receive(helper.link, deadline) if ok else b""
                 self.close()
                 try:
                     return pickle.loads(reply)
@@ -329,14 +345,31 @@ class StandbyBatch:
 
     def close(self) -> None:
         """Kill and reap the helper (and the processes it forked) if still running; their files may be missing."""
-        _stop(self._pid, self._link, self._sender)
-        self._pid = self._link = self._sender = None
+        self._helper.stop()
 
     def __enter__(self) -> "StandbyBatch":
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class _Helper:
+    """A :class:`Standby`'s helper process: its pid, its end of the link and the thread sending it the payload,
+    shared by the Standby and its batch; :meth:`stop` is idempotent."""
+
+    __slots__ = ("pid", "link", "sender")
+
+    def __init__(self) -> None:
+        self.pid: int | None = None
+        self.link: socket.socket | None = None
+        self.sender: threading.Thread | None = None
+
+    def stop(self) -> None:
+        """Kill and reap the process and its group (if not reaped yet), close the link, join the sender."""
+        pid, link, sender = self.pid, self.link, self.sender
+        self.pid = self.link = self.sender = None
+        _stop(pid, link, sender)
 
 
 def _stand_by(link: socket.socket, parents: socket.socket, build: Build, warm: Callable[[], object] | None,

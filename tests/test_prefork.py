@@ -113,6 +113,42 @@ def test_a_standby_helper_runs_every_job_across_two_processes(tmp_path):
 
 
 @needs_fork
+def test_a_finished_helper_is_never_signalled_after_it_was_reaped(tmp_path, monkeypatch):
+    """Its pid may belong to another process by then: no kill or killpg once the batch has reaped it."""
+    with Standby(2, _toy(tmp_path), warm=_marker(tmp_path)) as standby:
+        with standby.start(2) as batch:
+            signalled = []
+            real_kill, real_killpg = os.kill, os.killpg
+            monkeypatch.setattr(os, "kill", lambda pid, sig: (signalled.append(pid), real_kill(pid, sig)))
+            monkeypatch.setattr(os, "killpg", lambda pid, sig: (signalled.append(pid), real_killpg(pid, sig)))
+            assert batch.wait() == ("done", 2)
+    assert signalled == []
+
+
+@needs_fork
+def test_ctrl_c_while_the_helper_is_forked_leaves_no_helper(tmp_path, monkeypatch):
+    """A SIGINT that arrives while the fork holds it blocked is handled as the parent unblocks it: the helper,
+    whose pid the caller never gets, is killed there."""
+    real_fork = os.fork
+
+    def fork_then_interrupt():
+        pid = real_fork()
+        if pid:
+            os.kill(os.getpid(), signal.SIGINT)  # pending until the parent unblocks SIGINT
+        return pid
+
+    monkeypatch.setattr(os, "fork", fork_then_interrupt)
+
+    def warm():
+        (tmp_path / "helper.pid").write_text(str(os.getpid()))
+        time.sleep(30)
+
+    with pytest.raises(KeyboardInterrupt):
+        Standby(2, _toy(tmp_path), warm=warm)
+    assert not any(_alive(pid) for pid in _children(os.getpid()))  # killed and reaped
+
+
+@needs_fork
 @pytest.mark.parametrize("how", ["killed", "raises"])
 def test_a_helper_that_dies_has_its_work_redone_here(tmp_path, how):
     build = _toy(tmp_path)
