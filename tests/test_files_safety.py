@@ -547,3 +547,40 @@ def test_numpy_gains_from_the_api_are_written_as_numbers(hand, tmp_path):
     assert summary["config"]["gains"]["KD"] == [0.01] * hand.nv and is_complete(tmp_path / "out")
     assert read_record(tmp_path / "out")["metadata"]["config"]["gains"]["KD"] == [0.01] * hand.nv
     assert run.info["controller"] == "pd"
+
+
+def test_a_stop_raised_inside_a_callback_is_not_printed_but_other_errors_are():
+    """SIGINT's KeyboardInterrupt can land in a callback whose exceptions Python only reports (e.g. importlib's
+    module-lock weakref callback during start-up): while main runs, that report is silenced (the stop is
+    remembered and raised at the next check_stop), while any other exception in a callback is still reported."""
+    import gc
+    import weakref
+
+    from prosthand import cli
+
+    class Thing:
+        pass
+
+    def raising(exc):
+        def callback(_ref):
+            raise exc
+        return callback
+
+    reported = []
+    outer = sys.unraisablehook
+    sys.unraisablehook = lambda report: reported.append(type(report.exc_value).__name__)
+    try:
+        restore = cli._handle_signals()
+        try:
+            for exc in (KeyboardInterrupt(), cli.Terminated(), ValueError("a real bug")):
+                thing = Thing()
+                ref = weakref.ref(thing, raising(exc))
+                del thing
+                gc.collect()
+                assert ref() is None
+        finally:
+            restore()
+        assert "quiet_stop" not in repr(sys.unraisablehook)  # restored
+    finally:
+        sys.unraisablehook = outer
+    assert reported == ["ValueError"]

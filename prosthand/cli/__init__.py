@@ -175,9 +175,19 @@ def _handle_signals():
     except (ValueError, OSError, AttributeError):  # not the main thread (e.g. main called from a worker thread)
         return lambda: None
 
+    unraisable = sys.unraisablehook
+
+    def quiet_stop(report) -> None:  # the stop raised inside a callback (e.g. importlib's module-lock weakref
+        if isinstance(report.exc_value, (KeyboardInterrupt, Terminated)):  # callback) is lost there, not
+            return  # printed: it is remembered and raised again at the command's next check_stop()
+        unraisable(report)
+
+    sys.unraisablehook = quiet_stop
+
     def restore() -> None:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        sys.unraisablehook = unraisable
 
     return restore
 
