@@ -302,19 +302,10 @@ class CompositeNaturalController(NaturalAdaptiveController):
     """What a run whose estimate left the physical set numerically should change (with the information metric the
     law has no gamma: the natural law's hint would name a knob it does not use)."""
 
-    def _pseudo_factors(self, t: float, state: np.ndarray) -> np.ndarray:
-        """As the natural law's, with this law's own knobs in the error (:attr:`BLOW_UP_HINT`)."""
-        try:
-            return super()._pseudo_factors(t, state)
-        except SimulationError as error:
-            if self._blocks is None:  # the natural law's closed form: gains.gamma is the knob
-                raise
-            theta = state[:self._n].reshape(-1, 10)
-            k = int(np.argmax(np.nan_to_num(np.abs(theta[:, :4]), nan=np.inf).max(axis=1)))
-            raise SimulationError(f"the composite natural law's estimate of body '{self.body_names[k]}' left the "
-                                  f"physical set at t = {t:.6g} s (log-Cholesky parameters {theta[k].tolist()}): a "
-                                  f"factor of its pseudo-inertia under- or overflowed ({self.BLOW_UP_HINT})",
-                                  time=error.time) from None
+    def _blow_up_words(self) -> tuple[str, str]:
+        """This law's own knobs in the error (:attr:`BLOW_UP_HINT`); without the information metric, the natural
+        law's closed form: gains.gamma is the knob."""
+        return super()._blow_up_words() if self._blocks is None else ("composite natural law", self.BLOW_UP_HINT)
 
     def _boost(self, elapsed: float) -> float:
         """c(t) / c: the barrier's weight over its final one after `elapsed` seconds (never increasing)."""
@@ -362,10 +353,11 @@ class CompositeNaturalController(NaturalAdaptiveController):
         with np.errstate(all="ignore"):
             logs = np.log(np.abs(np.diagonal(u, axis1=1, axis2=2)))
         k = int(np.argmax(np.nan_to_num(logs.max(axis=1) - logs.min(axis=1), nan=np.inf, posinf=np.inf)))
-        raise SimulationError(f"the composite natural law's estimate of body '{self.body_names[k]}' degenerated at "
+        law, hint = self._blow_up_words()
+        raise SimulationError(f"the {law}'s estimate of body '{self.body_names[k]}' degenerated at "
                               f"t = {t:.6g} s (its metric's solve failed or gave non-finite rates; the diagonal of its "
                               f"pseudo-inertia's factor spans {np.ptp(logs[k]) / math.log(10):.3g} decades): "
-                              f"{self.BLOW_UP_HINT}", time=t)
+                              f"{hint}", time=t)
 
     def _theta_rates(self, u: np.ndarray, covectors: np.ndarray, boost: float = 1.0) -> np.ndarray:
         """(m, 10 n) log-Cholesky rates for each of the covectors (m, 10 n): pi' = (c H + Q)^-1 y, solved in each

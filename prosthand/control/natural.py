@@ -285,10 +285,15 @@ class NaturalAdaptiveController(Controller):
         logs = theta[:, :4]  # the logs of the factor's scale and diagonal: J's entries ~ e^(2 (alpha + d_i))
         if not (logs.min() > -_LOG_BOUND and logs.max() < _LOG_BOUND):  # NaN included
             k = int(np.argmax(~((logs > -_LOG_BOUND) & (logs < _LOG_BOUND)).all(axis=1)))
-            raise SimulationError(f"the natural law's estimate of body '{self.body_names[k]}' left the physical "
+            law, hint = self._blow_up_words()
+            raise SimulationError(f"the {law}'s estimate of body '{self.body_names[k]}' left the physical "
                                   f"set at t = {t:.6g} s (log-Cholesky parameters {theta[k].tolist()}): a factor of "
-                                  "its pseudo-inertia under- or overflowed (lower gains.gamma)", time=t)
+                                  f"its pseudo-inertia under- or overflowed ({hint})", time=t)
         return _factors(theta)
+
+    def _blow_up_words(self) -> tuple[str, str]:
+        """(the law's name in a message, what to change) for an estimate that left the physical set numerically."""
+        return "natural law", "lower gains.gamma"
 
     def output(self, t, q, v, q_desired, q_dot_desired, q_ddot_desired, state):
         lam = self._Lambda
