@@ -27,7 +27,7 @@ from prosthand.experiment import identifiable_estimates, run
 from prosthand.outputs import simulation_outputs
 from prosthand.plots import (JointLimits, compare, envelope, limit_excursions, plot_all, plot_angles, plot_errors,
                              plot_estimates, plot_torques, start_plot_all)
-from prosthand.plots._workers import can_fork, run_jobs
+from prosthand._workers import can_fork, run_jobs
 from prosthand.simulation import SimulationResult
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -318,7 +318,7 @@ def test_a_job_that_fails_in_a_helper_process_is_run_again_here(tmp_path):
 
 def test_a_busy_caller_takes_a_smaller_share(tmp_path):
     """start_jobs(busy=...): the calling process, busy with other work first, renders fewer of the jobs."""
-    from prosthand.plots._workers import start_jobs
+    from prosthand._workers import start_jobs
 
     parent = os.getpid()
 

@@ -19,7 +19,7 @@ from ..simulation import ERROR_BOUND_DEG, SimulationResult
 from ._figure import (DPI_RANGE, TIME_SCALES, Margins, Panels, TimeAxis, apply_time_axis, check_choice, check_number,
                       check_result, envelope, figure_format, finish, key, panels, save_figure, time_axis)
 from ._limits import Excursion, JointLimits, angle_excursions, resolve_limits, torque_excursions
-from ._workers import Batch, start_jobs
+from .._workers import Batch, start_jobs
 
 AxesArg = Axes | Sequence[Axes] | None
 PathArg = str | os.PathLike[str] | None
@@ -463,7 +463,7 @@ def plot_all(result: SimulationResult, folder: str | os.PathLike[str],
         dpi: PNG resolution (default 150).
         workers: Processes rendering the files at once, this one included (default 1: this process
             alone). More than one forks helpers, only where forking is safe (Linux, no other thread in
-            this process, a second CPU; see :mod:`prosthand.plots._workers`), about halving the time
+            this process, a second CPU; see :mod:`prosthand._workers`), about halving the time
             on two cores; the files are the same either way. Opt-in: a library does not fork its
             caller's process unasked.
 
