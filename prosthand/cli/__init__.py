@@ -56,6 +56,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def add_output_options(parser: argparse.ArgumentParser, folder: str | None = None) -> None:
+    """The ``--json`` and ``--quiet`` options shared by the running subcommands, and with a default `folder`
+    also ``--out DIR`` and ``--no-files`` (the commands that write a run folder)."""
+    if folder is not None:
+        parser.add_argument("--out", default=folder, metavar="DIR", help=f"output folder (default ./{folder})")
+        parser.add_argument("--no-files", action="store_true", help="write nothing, print only")
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
 def add_urdf_options(parser: argparse.ArgumentParser) -> None:
     """The ``--urdf`` and ``--lenient-inertia`` options shared by the subcommands."""
     parser.add_argument("--urdf", metavar="PATH", default=None,

@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 from .._files import output_path
-from . import check_stop, natural_number
+from . import add_output_options, check_stop, natural_number
 from .simulate import _Progress
 
 
@@ -48,10 +48,7 @@ def add_parser(sub) -> None:
                    help="when the rod's support is removed, s (default 4)")
     p.add_argument("--config", metavar="FILE.toml", default=None, help="a [grasp] table (prosthand.contact.GraspConfig)")
     p.add_argument("--seed", type=natural_number, default=None, help="recorded with the run (the scenario is deterministic)")
-    p.add_argument("--out", default="grasp-out", metavar="DIR", help="output folder (default ./grasp-out)")
-    p.add_argument("--no-files", action="store_true", help="write nothing, print only")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_output_options(p, "grasp-out")
     p.set_defaults(func=run_command)
 
 

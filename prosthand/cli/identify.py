@@ -24,7 +24,7 @@ from ..config import load_config
 from ..identification import CONSISTENT_LAWS, PLANS, identify, write_urdf
 from ..model import load_hand
 from .._files import output_file
-from . import natural_number, positive_number
+from . import add_output_options, natural_number, positive_number
 
 
 PHYSICAL_ONLY_NOT = ("adaptive", "composite-gradient")  # laws whose estimates leave the physical set
@@ -50,8 +50,7 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=natural_number, default=None, help="seed of the measurement noise")
     p.add_argument("--write-urdf", metavar="PATH", default=None,
                    help="write the hand's URDF with the estimated inertials here (atomically)")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_output_options(p)
     p.set_defaults(func=run_command)
 
 

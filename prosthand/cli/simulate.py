@@ -31,7 +31,7 @@ from ..experiment import run
 from ..model import load_hand
 from ..outputs import describe, simulate_to_folder
 from .._files import output_path
-from . import check_stop, natural_number, positive_number
+from . import add_output_options, check_stop, natural_number, positive_number
 
 FILE_WORKERS = 2  # plot processes: a helper forked before the simulation (where safe) and one it forks for the files
 
@@ -82,10 +82,7 @@ def add_parser(sub) -> None:
                    help="scale every true mass and inertia by X, or those of digits and bodies (little=3,"
                         "little_distal=0.5; repeatable); replaces the configuration's (the controller is not told)")
     p.add_argument("--seed", type=natural_number, default=None, help="seed of the measurement noise")
-    p.add_argument("--out", default="prosthand-out", metavar="DIR", help="output folder (default ./prosthand-out)")
-    p.add_argument("--no-files", action="store_true", help="write nothing, print only")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_output_options(p, "prosthand-out")
     p.set_defaults(func=run_command)
 
 

@@ -25,7 +25,7 @@ import sys
 import time
 
 from ..errors import ConfigError
-from . import add_urdf_options, check_stop
+from . import add_output_options, add_urdf_options, check_stop
 
 
 def add_parser(sub) -> None:
@@ -43,8 +43,7 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", default=None, metavar="S", help="the sweep's seed (default: the file's, else 0)")
     p.add_argument("--rerun", nargs=2, default=None, metavar=("DIR", "TRIAL_ID"),
                    help="re-run trial TRIAL_ID of the sweep in DIR alone, writing its simulate outputs into --out")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_output_options(p)
     p.set_defaults(func=run_command)
 
 
