@@ -433,8 +433,8 @@ class JointPlan(abc.ABC):
         runs = zip(np.flatnonzero(change == 1), np.flatnonzero(change == -1) - 1)
         sign = 1.0 if bound == "upper" else -1.0
 
-        def beyond(t: float) -> bool:
-            return bool(sign * (self.sample(t)[0][0, col] - limit) > _LIMIT_TOL)
+        def beyond(t: np.ndarray) -> np.ndarray:
+            return sign * (self.sample(t)[0][:, col] - limit) > _LIMIT_TOL
 
         found = []
         for start, end in runs:
@@ -446,16 +446,23 @@ class JointPlan(abc.ABC):
         return found
 
 
-def _bisect(beyond, t_in: float, t_out: float, tol: float = 1e-9) -> float:
-    """The time between t_in (not beyond) and t_out (beyond) where the plan crosses the limit."""
+def _bisect(beyond, t_in: float, t_out: float, tol: float = 1e-9, points: int = 64) -> float:
+    """The time between t_in (not beyond) and t_out (beyond) where the plan crosses the limit.
+
+    A bracketing search as bisection's, `points` samples at a time (one vectorised call of `beyond`,
+    (N,) times -> (N,) bools): each round keeps the first sub-interval, from t_in's side, that ends
+    beyond the limit, so the bracket shrinks `points` + 1 times a round (4 rounds from a sample
+    spacing of 0.01 s to `tol`; a plan sample costs nearly as much for one time as for 64).
+    """
     for _ in range(200):  # ends at `tol` long before; the bound for when the times' round-off exceeds it
         if abs(t_out - t_in) <= tol:
             break
-        mid = 0.5 * (t_in + t_out)
-        if beyond(mid):
-            t_out = mid
+        inner = np.linspace(t_in, t_out, points + 2)[1:-1]
+        hit = np.flatnonzero(beyond(inner))
+        if hit.size:
+            t_out, t_in = float(inner[hit[0]]), (t_in if hit[0] == 0 else float(inner[hit[0] - 1]))
         else:
-            t_in = mid
+            t_in = float(inner[-1])
     return 0.5 * (t_in + t_out)
 
 

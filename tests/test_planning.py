@@ -211,3 +211,18 @@ def test_joint_references_are_continuous_across_pi(pendulum):
     inside = t[(t > 0.02) & (t < 0.98)]
     fd, _ = finite_difference_rates(plan, inside, 2.5e-3)
     np.testing.assert_allclose(plan.sample(inside)[1], fd, atol=1e-10 * np.abs(v).max())
+
+
+@pytest.mark.parametrize("t_in, t_out, expected", [(0.0, 0.8, 0.3), (0.65, 0.35, 0.5)])
+def test_the_limit_crossing_search_finds_the_crossing_nearest_t_in(t_in, t_out, expected):
+    """Brackets in either direction (an interval's start, its end); beyond on [0.3, 0.5] and [0.7, 1], so
+    the first bracket holds three crossings: the one nearest t_in is found, to the tolerance."""
+    from prosthand.planning import _bisect
+
+    def beyond(t):
+        t = np.asarray(t, dtype=float)
+        return ((t >= 0.3) & (t <= 0.5)) | (t >= 0.7)
+
+    calls = []
+    found = _bisect(lambda t: calls.append(np.size(t)) or beyond(t), t_in, t_out, tol=1e-9)
+    assert abs(found - expected) <= 1e-9 and len(calls) <= 6  # 65x shrink a round: 5 rounds from 1 to 1e-9
