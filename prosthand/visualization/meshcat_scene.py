@@ -186,15 +186,12 @@ def world_placements(hand: Hand, visuals: HandVisuals, configurations: np.ndarra
         joint origins, m (which bound the scene even where a URDF has no visuals).
     """
     data = hand.model.createData()
-    poses = np.empty((len(configurations), len(visuals.paths), 4, 4))
-    origins = np.empty((len(configurations), hand.model.njoints, 3))
+    joint_poses = np.empty((len(configurations), hand.model.njoints, 4, 4))
     for f, q in enumerate(configurations):
         pin.forwardKinematics(hand.model, data, q)
-        joint_poses = [data.oMi[j].homogeneous for j in range(hand.model.njoints)]
-        origins[f] = [pose[:3, 3] for pose in joint_poses]
-        for v, (joint, placement) in enumerate(zip(visuals.joints, visuals.placements)):
-            poses[f, v] = joint_poses[joint] @ placement
-    return poses, origins.reshape(-1, 3)
+        joint_poses[f] = [pose.homogeneous for pose in data.oMi]
+    poses = joint_poses[:, list(visuals.joints)] @ visuals.placements  # (F, V, 4, 4): one batched product
+    return poses, joint_poses[:, :, :3, 3].reshape(-1, 3)
 
 
 def _tree(path: str) -> TreePath:
