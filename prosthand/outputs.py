@@ -14,13 +14,15 @@ complete, ``prosthand-run.json`` saying which run the folder holds and whether i
 
 from __future__ import annotations
 
-import functools
+import contextlib
 import json
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from ._arrays import jsonable
 from .config import SimulateConfig
@@ -147,8 +149,8 @@ def write_simulation(folder: RunFolder, result: SimulationResult, info: dict[str
     """
     rows = result.t.size
     with_scene = scene and rows > 1
-    if helpers:
-        pending = helpers.start((result, folder.folder, estimates))  # the plots, while the rest is written here
+    if helpers:  # the plots, while the rest is written here
+        pending = helpers.start((result, folder.folder, estimates, limit_fields(hand)))
     else:
         from .plots import start_plot_all
 
@@ -165,7 +167,7 @@ def write_simulation(folder: RunFolder, result: SimulationResult, info: dict[str
 
             fps = scene_fps(float(result.t[-1] - result.t[0]))
             scene_path = export_scene(hand, folder.path("scene.html"), trajectory=(result.t, result.q), fps=fps)
-        written += [folder.record(path) for path in plots.wait()]
+        written += folder.record_all(plots.wait())
     if with_scene:
         written.append(folder.record(scene_path))
     summary_path = folder.path("summary.json")
@@ -173,25 +175,38 @@ def write_simulation(folder: RunFolder, result: SimulationResult, info: dict[str
     return written
 
 
-def plot_helpers(hand: Hand, workers: int):
+def plot_helpers(workers: int = 2):
     """A helper forked now (where forking is safe, and `workers` >= 2; else none) that imports matplotlib and
-    renders a first figure while this process simulates, then renders :func:`~prosthand.plots.plot_all`'s
-    files for :func:`write_simulation` across `workers` processes (itself and one it forks then, warmed up
-    already); if it fails, this process renders them all. A :class:`prosthand._workers.Standby`: use it as a
-    context manager, which kills and reaps the helper (and its own helper) on any exit. The environment variable ``PROSTHAND_PREFORK=0`` forks none (the plots are
-    then rendered after the simulation, as :func:`write_simulation` without helpers: what
-    ``benchmarks/bench_run_files.py`` compares against)."""
+    renders a first figure while this process loads the hand and simulates, then renders
+    :func:`~prosthand.plots.plot_all`'s files for :func:`write_simulation` across `workers` processes
+    (itself and one it forks then, warmed up already); if it fails, this process renders them all.
+
+    It needs nothing of the run (the hand's limits come with the result): fork it as early as
+    possible, e.g. before the hand is loaded (``prosthand simulate`` does), and pass it to
+    :func:`simulate_to_folder` (``helpers=``). A :class:`prosthand._workers.Standby`: use it as a
+    context manager, which kills and reaps the helper (and its own helper) on any exit. The
+    environment variable ``PROSTHAND_PREFORK=0`` forks none (the plots are then rendered after the
+    simulation, as :func:`write_simulation` without helpers: what ``benchmarks/bench_run_files.py``
+    compares against)."""
     from ._workers import Standby
 
     wanted = workers >= 2 and os.environ.get("PROSTHAND_PREFORK", "1") != "0"
-    return Standby(workers if wanted else 0, functools.partial(_plot_jobs, hand), warm=_warm_plots)
+    return Standby(workers if wanted else 0, _plot_jobs, warm=_warm_plots)
 
 
-def _plot_jobs(hand: Hand, payload) -> tuple[list, list[float], list[Path]]:
+def limit_fields(hand: Hand) -> tuple:
+    """The fields of :class:`prosthand.plots.JointLimits` for `hand` (names, lower, upper, effort, revolute), read
+    without importing the plots (matplotlib): what a plot helper is sent with the result."""
+    return (tuple(hand.joint_names), np.asarray(hand.lower, float), np.asarray(hand.upper, float),
+            np.asarray(hand.effort, float), np.array([kind == "revolute" for kind in hand.joint_types]))
+
+
+def _plot_jobs(payload) -> tuple[list, list[float], list[Path]]:
+    from .plots._limits import JointLimits
     from .plots._run import plot_all_jobs
 
-    result, folder, estimates = payload
-    return plot_all_jobs(result, folder, estimates, hand=hand)
+    result, folder, estimates, limits = payload
+    return plot_all_jobs(result, folder, estimates, limits=JointLimits(*limits))
 
 
 def _warm_plots() -> None:
@@ -224,7 +239,8 @@ class FolderRun:
 
 def simulate_to_folder(hand: Hand, config: SimulateConfig = SimulateConfig(), out: str | Path = "prosthand-out", *,
                        progress: Callable[[float], None] | None = None, scene: bool = True,
-                       report: Callable[[dict[str, Any], Any], None] | None = None, workers: int = 1) -> FolderRun:
+                       report: Callable[[dict[str, Any], Any], None] | None = None, workers: int = 1,
+                       helpers=None) -> FolderRun:
     """Run `config` on `hand` and write every output into the folder `out` (what ``prosthand simulate`` does).
 
     The run is assembled and checked first (:func:`~prosthand.experiment.assemble`: a bad name or
@@ -244,6 +260,8 @@ def simulate_to_folder(hand: Hand, config: SimulateConfig = SimulateConfig(), ou
             alone: a library does not fork its caller unasked; ``prosthand simulate`` uses 2). With 2
             or more, a helper is forked before the simulation (:func:`plot_helpers`) and renders the
             plots (with `workers` processes) while this process writes the other files.
+        helpers: A :func:`plot_helpers` the caller forked earlier (e.g. before loading the hand, so that
+            matplotlib's import overlaps that too) and closes; ``None``: as `workers` says.
 
     Raises:
         OutputError: The folder cannot be used (nothing in it changed then) or a file cannot be written.
@@ -253,7 +271,7 @@ def simulate_to_folder(hand: Hand, config: SimulateConfig = SimulateConfig(), ou
     experiment = assemble(hand, config)  # every check that needs no simulation, before the folder is touched
     with RunFolder(out, simulation_outputs(hand, config, scene=scene), command="simulate", final="summary.json",
                    bytes_needed=estimate_output_bytes(hand, config), metadata={"config": config.to_dict()}) as folder, \
-            plot_helpers(hand, workers) as helpers:  # forked now: matplotlib's import and first figure meanwhile
+            (contextlib.nullcontext(helpers) if helpers is not None else plot_helpers(workers)) as helpers:
         try:
             outcome = experiment.run(progress)
         except SimulationError as exc:

@@ -55,7 +55,7 @@ import os
 import shutil
 import stat
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -410,11 +410,15 @@ class RunFolder:
 
     def record(self, name_or_path: str | os.PathLike[str]) -> Path:
         """Add a written output to the record (size and SHA-256), so later runs know it is prosthand's."""
-        path = self.path(Path(name_or_path).name)
-        entry = _file_record(path)
-        self._record["files"] = [f for f in self._record["files"] if f["name"] != entry["name"]] + [entry]
+        return self.record_all([name_or_path])[0]
+
+    def record_all(self, names_or_paths: Sequence[str | os.PathLike[str]]) -> list[Path]:
+        """:meth:`record` for several written outputs, with one rewrite of the record; returns their paths."""
+        paths = [self.path(Path(name).name) for name in names_or_paths]
+        entries = {entry["name"]: entry for entry in map(_file_record, paths)}  # a name given twice: recorded once
+        self._record["files"] = [f for f in self._record["files"] if f["name"] not in entries] + list(entries.values())
         self._save_record()
-        return path
+        return paths
 
     def write(self, name: str, data: bytes) -> Path:
         """Write planned output `name` atomically and record it."""

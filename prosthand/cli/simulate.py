@@ -20,6 +20,7 @@ previous run in ``prosthand-previous-run/`` until it has finished.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import time
@@ -29,7 +30,7 @@ from ..config import CONTROLLERS, MODELS, PARAMS, load_config
 from ..fingertips import PLAN_KINDS
 from ..experiment import run
 from ..model import load_hand
-from ..outputs import describe, simulate_to_folder
+from ..outputs import describe, plot_helpers, simulate_to_folder
 from .._files import output_path
 from . import add_output_options, check_stop, natural_number, positive_number
 
@@ -144,6 +145,12 @@ def run_command(args: argparse.Namespace) -> int:
                                                    output_rate=args.output_rate, mass_scale=args.mass_scale,
                                                    plan_kind=args.plan_kind)
     out = None if args.no_files else output_path(args.out, "--out")
+    # The plot helper is forked first: matplotlib's import (~0.6 s) overlaps the hand's loading and the simulation.
+    with contextlib.nullcontext() if out is None else plot_helpers(FILE_WORKERS) as helpers:
+        return _run(args, config, out, helpers)
+
+
+def _run(args: argparse.Namespace, config, out: Path | None, helpers) -> int:
     hand = load_hand(args.urdf, lenient_inertia=args.lenient_inertia)
     progress = _Progress(not (args.quiet or args.json))
 
@@ -161,7 +168,7 @@ def run_command(args: argparse.Namespace) -> int:
             report(info, estimates)
         else:
             info = simulate_to_folder(hand, config, out, progress=progress, report=report,
-                                      workers=FILE_WORKERS).info
+                                      workers=FILE_WORKERS, helpers=helpers).info
     finally:
         progress.close()
     if args.json:
