@@ -415,7 +415,10 @@ class RunFolder:
     def record_all(self, names_or_paths: Sequence[str | os.PathLike[str]]) -> list[Path]:
         """:meth:`record` for several written outputs, with one rewrite of the record; returns their paths."""
         paths = [self.path(Path(name).name) for name in names_or_paths]
-        entries = {entry["name"]: entry for entry in map(_file_record, paths)}  # a name given twice: recorded once
+        entries: dict[str, dict[str, Any]] = {}
+        for entry in map(_file_record, paths):  # a name given twice: recorded once, at its last place (as record())
+            entries.pop(entry["name"], None)
+            entries[entry["name"]] = entry
         self._record["files"] = [f for f in self._record["files"] if f["name"] not in entries] + list(entries.values())
         self._save_record()
         return paths

@@ -254,6 +254,27 @@ def test_the_lock_is_released_when_the_block_ends(tmp_path):
     assert read_record(tmp_path / "a")["status"] == "failed"  # left without complete()
 
 
+
+def test_recording_files_at_once_is_recording_them_one_by_one(tmp_path):
+    """record_all (one rewrite of the record, as the plots are recorded) leaves the record that record() file by
+    file would: each file's size and SHA-256 (computed here), in order, a re-written file recorded once, at its end."""
+    names = ["a.png", "b.png", "c.png"]
+    records = []
+    for mode in ("one by one", "at once"):
+        with RunFolder(tmp_path / mode, names, command="test") as folder:
+            for k, name in enumerate(names):
+                (folder.folder / name).write_bytes(bytes([k]) * (100 + k))
+            if mode == "one by one":
+                for name in [*names, "a.png"]:
+                    folder.record(name)
+            else:
+                assert folder.record_all([*names, "a.png"]) == [folder.folder / n for n in [*names, "a.png"]]
+            folder.complete()
+        records.append(read_record(tmp_path / mode)["files"])
+    expected = [{"name": n, "bytes": 100 + k, "sha256": hashlib.sha256(bytes([k]) * (100 + k)).hexdigest()}
+                for k, n in enumerate(names)]
+    assert records[0] == records[1] == [*expected[1:], expected[0]]
+
 # 5. only regular files are replaced ---------------------------------------------------------------------
 def test_write_atomic_never_replaces_links_fifos_devices_or_folders(tmp_path):
     real = tmp_path / "real.html"
