@@ -1,5 +1,6 @@
-"""A fresh ``prosthand simulate --out DIR --quiet``, end to end: start-up, simulation, files; plot helpers
-forked before the simulation (the default) against after it (``PROSTHAND_PREFORK=0``).
+"""A fresh ``prosthand simulate --out DIR --quiet``, end to end: start-up, simulation, files; the plot helper
+forked at start-up, before the hand is loaded (the default), against plots rendered after the simulation
+(``PROSTHAND_PREFORK=0``).
 
 Each run is a new interpreter, as a user's: its files include matplotlib's import and first figure,
 which ``bench_plots.py`` (matplotlib already imported) leaves out. Per run (wall clock,
@@ -39,7 +40,7 @@ from pathlib import Path
 
 from _common import emit, machine, machine_text, table, verdict
 
-VARIANTS = {"helpers forked before the simulation (default)": "1", "plots after the simulation (PREFORK=0)": "0"}
+VARIANTS = {"helper forked at start-up (default)": "1", "plots after the simulation (PREFORK=0)": "0"}
 
 
 def _median(values: list[float]) -> float:

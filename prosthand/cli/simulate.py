@@ -34,7 +34,7 @@ from ..outputs import describe, plot_helpers, simulate_to_folder
 from .._files import output_path
 from . import add_output_options, check_stop, natural_number, positive_number
 
-FILE_WORKERS = 2  # plot processes: a helper forked before the simulation (where safe) and one it forks for the files
+FILE_WORKERS = 2  # plot processes: a helper forked at start-up (where safe) and one it forks for the files
 
 
 def mass_scale(text: str) -> float | dict[str, float]:
