@@ -6,8 +6,10 @@ runs it (plots rendered in a forked helper while this process writes the data an
 with ``workers=1``; then piece by piece on the same result: ``plot_all`` (the 12 PNGs of the
 paper's scenario, with the hand's limits) with ``workers=1`` and ``workers=2``, ``results.npz``,
 ``results.csv``, ``estimates.csv`` (as simulate writes it: 10 Hz, 7 digits) and ``scene.html``; and
-each kind of figure alone (build, then render to PNG bytes; CPU time of this process). Every number
-is the median of ``--repeats`` runs (wall time, ``time.perf_counter``). The target, reported and not
+each kind of figure alone (build, then render to PNG bytes; CPU time of this process; errors and
+angles also drawn again on the previous digit's figure, as plot_all draws all but its first of each),
+and plot_all's jobs one after the other (CPU). Every number is the median of ``--repeats`` runs (wall
+time, ``time.perf_counter``, unless CPU is said). The target, reported and not
 asserted: all files (``write_simulation`` with ``workers=2``) within the simulation's own wall time
 plus one second. matplotlib is imported before anything is timed here: a fresh ``prosthand simulate``
 also pays its import and first figure (in a helper forked before the simulation, where it can),
@@ -21,7 +23,8 @@ Usage::
 ``DIR/results.npz``; its recorded simulation wall time is used); by default the paper's scenario
 is simulated first (``--quick``: 1 s of it, one repeat). ``--json`` prints
 ``{"machine", "simulation_wall_s", "files": [{"name", "wall_s", "bytes"}], "files_total_s",
-"target_s", "figures": [{"name", "build_cpu_s", "render_cpu_s"}]}`` on stdout, the tables on stderr.
+"target_s", "figures": [{"name", "build_cpu_s", "render_cpu_s"}], "jobs_cpu_s"}`` on stdout (``jobs_cpu_s``: CPU
+time of plot_all's jobs run one after the other in this process), the tables on stderr.
 """
 
 from __future__ import annotations
@@ -39,7 +42,8 @@ from prosthand.outputs import (ESTIMATES_DIGITS, ESTIMATES_RATE, estimate_output
                                 simulation_outputs, summary, summary_bytes, write_simulation)
 from prosthand.run_folder import RunFolder
 from prosthand.plots import plot_all, plot_angles, plot_errors, plot_estimates, plot_torques
-from prosthand.plots._figure import render_figure
+from prosthand.plots._figure import FigureReuse, render_figure
+from prosthand.plots._run import plot_all_jobs
 from prosthand.simulation import SimulationResult
 from prosthand.visualization import export_scene
 
@@ -92,27 +96,56 @@ def time_files(result: SimulationResult, hand, folder: Path, repeats: int) -> li
 
 
 def time_figures(result: SimulationResult, hand, repeats: int) -> list[dict]:
-    """CPU time to build each kind of figure and to render it to PNG bytes (medians)."""
+    """CPU time to build each kind of figure and to render it to PNG bytes (medians): a new figure, and
+    (errors, angles) one drawn again as plot_all draws its figures of one digit after the first
+    (``FigureReuse``: the previous digit's figure cleared and drawn on)."""
     estimates = identifiable_estimates(result, hand)
-    digit = list(result.digits)[-1]
+    digits = list(result.digits)
+    digit = digits[-1]
     builders = {f"errors ({digit})": lambda: plot_errors(result, digit),
                 f"angles ({digit})": lambda: plot_angles(result, digit, hand=hand),
                 "torques (every digit)": lambda: plot_torques(result, hand=hand)}
     if estimates is not None:
         builders["estimates (every digit)"] = lambda: plot_estimates(result, estimates)
-    rows = []
-    for name, build in builders.items():
-        builds, renders = [], []
-        for _ in range(repeats):
-            started = time.process_time()
-            figure = build()
-            built = time.process_time()
-            render_figure(figure, "png")  # as save_figure renders it
-            builds.append(built - started)
-            renders.append(time.process_time() - built)
-        rows.append({"name": name, "build_cpu_s": sorted(builds)[len(builds) // 2],
-                     "render_cpu_s": sorted(renders)[len(renders) // 2]})
+    rows = [_figure_row(name, build, repeats) for name, build in builders.items()]
+    plots = {"errors": lambda d: plot_errors(result, d), "angles": lambda d: plot_angles(result, d, hand=hand)}
+    for kind, plot in plots.items():
+        reuse = FigureReuse()
+        before = reuse.draw(lambda: plot(digits[0]))
+        render_figure(before, "png")
+        reuse.keep(before)  # the figure of the digit before, saved: drawn again below
+        rows.append(_figure_row(f"{kind} ({digit}), drawn again",
+                                lambda plot=plot, reuse=reuse: reuse.draw(lambda: plot(digit)), repeats,
+                                after=reuse.keep))
     return rows
+
+
+def _figure_row(name: str, build, repeats: int, after=lambda figure: None) -> dict:
+    builds, renders = [], []
+    for _ in range(repeats):
+        started = time.process_time()
+        figure = build()
+        built = time.process_time()
+        render_figure(figure, "png")  # as save_figure renders it
+        builds.append(built - started)
+        renders.append(time.process_time() - built)
+        after(figure)
+    return {"name": name, "build_cpu_s": sorted(builds)[len(builds) // 2],
+            "render_cpu_s": sorted(renders)[len(renders) // 2]}
+
+
+def time_all_jobs(result: SimulationResult, hand, folder: Path, repeats: int) -> float:
+    """CPU time of plot_all's jobs (the 12 PNGs, written) run one after the other in this process (median)."""
+    estimates = identifiable_estimates(result, hand)
+
+    def once() -> float:
+        jobs, _, _ = plot_all_jobs(result, folder, estimates, hand=hand)
+        started = time.process_time()
+        for job in jobs:
+            job()
+        return time.process_time() - started
+
+    return median_of(repeats, once)[0]
 
 
 def render(info: dict, document: dict) -> str:
@@ -126,7 +159,8 @@ def render(info: dict, document: dict) -> str:
         table(["file", "wall s", "kB"], files),
         f"all files (write_simulation with workers=2, as prosthand simulate): {total:.3f} s; target <= simulation + 1 s = "
         f"{target:.3f} s: {verdict(total <= target)}",
-        table(["figure", "build, ms CPU", "render to PNG, ms CPU"], figures)])
+        table(["figure", "build, ms CPU", "render to PNG, ms CPU"], figures),
+        f"plot_all's jobs (the PNGs) one after the other in this process: {document['jobs_cpu_s']:.3f} s CPU"])
 
 
 def main() -> None:
@@ -145,10 +179,11 @@ def main() -> None:
         result = run(hand, config).result
     with tempfile.TemporaryDirectory() as folder:
         files = time_files(result, hand, Path(folder), repeats)
+        jobs_cpu = time_all_jobs(result, hand, Path(folder), repeats)
     simulation = float(result.metadata["wall_time_s"])
     document = {"machine": machine(), "simulation_wall_s": simulation, "files": files,
                 "files_total_s": files[0]["wall_s"], "target_s": simulation + 1.0,
-                "figures": time_figures(result, hand, repeats)}
+                "figures": time_figures(result, hand, repeats), "jobs_cpu_s": jobs_cpu}
     emit(document, render(document["machine"], document), args.json)
 
 

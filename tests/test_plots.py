@@ -274,6 +274,36 @@ def test_plot_all_writes_the_files_an_output_folder_lists(pendulum, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(listed)  # no temporaries left
 
 
+def test_per_digit_figures_drawn_again_are_byte_for_byte_new_ones(adaptive, hand, tmp_path):
+    """plot_all draws each kind's figures of one digit again on one figure (FigureReuse): every file is the
+    PNG of a new figure, whatever digit came before (2 or 3 joints, excursions shaded and written or not)."""
+    from prosthand.plots._figure import FigureReuse, render_figure
+
+    upper = np.array(hand.upper, dtype=float)
+    for name in ("index_pip", "little_dip"):  # two digits with an upper excursion (a shading and a note)
+        i = adaptive.joint_names.index(name)
+        upper[i] = adaptive.q[:, i].max() - math.radians(2.0)
+    limits = replace(JointLimits.of_hand(hand), upper=upper)
+    plots = {"errors": lambda d: plot_errors(adaptive, d), "angles": lambda d: plot_angles(adaptive, d, limits=limits)}
+    digits = list(adaptive.digits)
+    for kind, plot in plots.items():
+        new = {d: render_figure(plot(d), "png") for d in digits}
+        reuse = FigureReuse()
+        figures = set()
+        for d in digits + digits[::-1]:  # thumb (2 joints) after little (3 joints) too
+            figure = reuse.draw(lambda: plot(d))
+            assert render_figure(figure, "png") == new[d], (kind, d)
+            reuse.keep(figure)
+            figures.add(id(figure))
+        assert len(figures) == 1  # one figure drawn again, not a new one each time
+    files = plot_all(adaptive, tmp_path, None, limits=limits)  # its jobs draw again too
+    for d in digits:
+        assert (tmp_path / f"errors_{d}.png").read_bytes() == render_figure(plot_errors(adaptive, d), "png")
+        assert (tmp_path / f"angles_{d}.png").read_bytes() == render_figure(
+            plot_angles(adaptive, d, limits=limits), "png")
+    assert len(files) == 2 * len(digits) + 1
+
+
 def test_plots_rendered_in_the_background_while_other_files_are_written(pendulum, tmp_path):
     result = run(pendulum, SimulateConfig().with_options(controller="pd", duration=0.2)).result
     with start_plot_all(result, tmp_path, None, hand=pendulum) as plots:

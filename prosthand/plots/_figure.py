@@ -1,7 +1,9 @@
 """What every plot shares: the figure and its panels, the column style, the time axis, decimation, saving.
 
-Nothing here touches matplotlib's global state: figures are bare :class:`matplotlib.figure.Figure`
-objects (no pyplot, no backend switch, no ``rcParams`` change); font sizes are set on each artist.
+Nothing here changes matplotlib's global state: figures are bare :class:`matplotlib.figure.Figure`
+objects (no pyplot, no backend switch, no ``rcParams`` change; font sizes are set on each artist).
+Only while a PNG is rendered is one setting different (:data:`PNG_TEXT`, in ``matplotlib.rc_context``,
+restored on the way out, also on an error).
 """
 
 from __future__ import annotations
@@ -9,16 +11,19 @@ from __future__ import annotations
 import io
 import math
 import os
-from collections.abc import Sequence
+import threading
+from collections.abc import Callable, Sequence
+from contextvars import ContextVar
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib import rc_context
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.font_manager import FontProperties
-from matplotlib.ticker import FormatStrFormatter, MaxNLocator
+from matplotlib.ticker import FormatStrFormatter, MaxNLocator, NullLocator
 
 from .._files import output_file, write_atomic
 from ..errors import InputError
@@ -29,6 +34,10 @@ PAGE_WIDTH_IN = 7.0  # both columns
 LABEL_PT = 8.0  # axis labels and titles at the printed size
 SMALL_PT = 7.0  # ticks, legends, annotations: the smallest print most journals accept
 PNG_COMPRESS_LEVEL = 3  # zlib's level for PNG (Pillow's default 6): ~5 % of a figure's rendering saved, ~5 % larger
+# rcParams while a PNG is rendered: text without FreeType's hinting (the glyphs' outlines as they are, as in a
+# PDF or SVG; at 150 dpi a few pixels of each glyph's edge differ, the text reads the same): ~10 % of a figure's
+# rendering saved (benchmarks/bench_plots.py)
+PNG_TEXT = {"text.hinting": "no_hinting"}
 PNG_DPI = 150  # a 3.5 inch figure is then 525 px wide (the 7 inch figures of before were 770 px at 110 dpi)
 SCREEN_BINS = 1000  # time bins per line (a min and a max each): above any axes' width in pixels
 FORMATS = {"png": {}, "pdf": {"CreationDate": None}, "svg": {"Date": None}}  # suffix -> metadata: no date in files
@@ -148,10 +157,14 @@ def save_figure(figure: Figure, path: str | os.PathLike[str], *, dpi: float | No
 
 def render_figure(figure: Figure, fmt: str, dpi: float = PNG_DPI) -> bytes:
     """The bytes of `figure` in `fmt` ("png", "pdf" or "svg") at `dpi`, as :func:`save_figure` writes them
-    (no date in the metadata; PNG at zlib level :data:`PNG_COMPRESS_LEVEL`)."""
+    (no date in the metadata; PNG at zlib level :data:`PNG_COMPRESS_LEVEL`, its text unhinted: :data:`PNG_TEXT`)."""
     buffer = io.BytesIO()
-    options = {"pil_kwargs": {"compress_level": PNG_COMPRESS_LEVEL}} if fmt == "png" else {}
-    figure.savefig(buffer, format=fmt, dpi=dpi, metadata=FORMATS[fmt], **options)
+    if fmt != "png":
+        figure.savefig(buffer, format=fmt, dpi=dpi, metadata=FORMATS[fmt])
+        return buffer.getvalue()
+    with rc_context(PNG_TEXT):
+        figure.savefig(buffer, format=fmt, dpi=dpi, metadata=FORMATS[fmt],
+                       pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
     return buffer.getvalue()
 
 
@@ -211,18 +224,106 @@ def panels(ax: Axes | Sequence[Axes] | None, rows: int, cols: int, *, figsize: t
     if ax is None:
         width = COLUMN_WIDTH_IN if column else PAGE_WIDTH_IN
         size = figsize if figsize is not None else (width, row_height * rows + margins.top + margins.bottom)
-        figure = Figure(figsize=size)
-        axes = figure.subplots(rows, cols, squeeze=False, sharex=sharex,
-                               gridspec_kw=grid_params(size, rows, cols, margins))
-        for a in axes.flat:
-            a.tick_params(labelsize=SMALL_PT)
-        return Panels(figure, axes, PRINT, True)
+        reuse = _REUSE.get()
+        if reuse is not None:
+            return reuse._panels((rows, cols, tuple(size), margins, sharex),
+                                 lambda: _new_panels(size, rows, cols, margins, sharex))
+        return _new_panels(size, rows, cols, margins, sharex)
     given = [ax] if isinstance(ax, Axes) else list(np.ravel(np.asarray(ax, dtype=object)))
     if len(given) != rows * cols or not all(isinstance(a, Axes) for a in given):
         raise InputError("ax", f"this plot draws {rows * cols} panel(s) ({what}); expected "
                          f"{'one Axes' if rows * cols == 1 else f'a sequence of {rows * cols} Axes, row by row'}, "
                          f"got {_describe(ax)}", ax)
     return Panels(root_figure(given[0]), np.array(given, dtype=object).reshape(rows, cols), CALLER, False)
+
+
+class FigureReuse:
+    """New figures drawn again instead of made anew: what :func:`plot_all` does with its figures of one
+    digit each (about a quarter of their CPU time saved: the Axes, their ticks and the renderer with its
+    text metrics are kept).
+
+    Within :meth:`draw`, a plot function that makes its own figure gets a kept one of the same layout
+    if there is one, cleared back to the state of a new one (:func:`clear_panels`); :meth:`keep` puts it
+    back once saved. The file is byte for byte that of a new figure (``tests/test_plots.py`` checks
+    it for every digit, in both orders), so which process renders which file does not matter.
+    """
+
+    def __init__(self) -> None:
+        self._free: dict[tuple, Panels] = {}  # layout -> a saved figure, free to be drawn again
+        self._out: dict[int, tuple[tuple, Panels]] = {}  # id(figure) -> (layout, panels): drawn, not kept yet
+        self._lock = threading.Lock()
+
+    def draw(self, plot: Callable[[], Figure]) -> Figure:
+        """``plot()`` (a plot function making its own figure), on a kept figure of its layout when there
+        is one; :meth:`keep` the figure once it is saved."""
+        token = _REUSE.set(self)
+        try:
+            return plot()
+        finally:
+            _REUSE.reset(token)
+
+    def keep(self, figure: Figure) -> None:
+        """Keep `figure` (drawn by :meth:`draw` and saved) for the next plot of its layout."""
+        with self._lock:
+            layout, p = self._out.pop(id(figure), (None, None))
+            if p is not None:
+                self._free[layout] = p
+
+    def render(self, plot: Callable[[], Figure], path: str | os.PathLike[str], dpi: float | None) -> Path:
+        """:meth:`draw`, :func:`save_figure` to `path`, :meth:`keep`: a job of :func:`plot_all`. A figure
+        whose drawing or saving failed is not kept."""
+        figure = self.draw(plot)
+        written = save_figure(figure, path, dpi=dpi)
+        self.keep(figure)
+        return written
+
+    def _panels(self, layout: tuple, make: Callable[[], Panels]) -> Panels:
+        """The Panels of a new figure of `layout`: a kept one, cleared, else ``make()``'s (drawn by its own
+        Agg canvas from now on: its renderer, and the text metrics cached for it, last)."""
+        with self._lock:
+            p = self._free.pop(layout, None)
+        if p is None:
+            from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+            p = make()
+            FigureCanvasAgg(p.figure)
+        else:
+            clear_panels(p)
+        with self._lock:
+            self._out[id(p.figure)] = (layout, p)
+        return p
+
+
+_REUSE: ContextVar[FigureReuse | None] = ContextVar("prosthand_figure_reuse", default=None)
+
+
+def clear_panels(p: Panels) -> None:
+    """Take everything a plot drew off the Axes of `p` (its own new figure) and set their scales, limits,
+    autoscaling and colour cycle back to a new Axes' (linear, 0 to 1, on, the first colour), so that a
+    plot drawn next makes the same figure as on new Axes. Tick objects, labels' Text objects and the
+    figure's title stay (each plot sets their text again)."""
+    for a in p.axes.flat:
+        if a.legend_ is not None:
+            a.legend_.remove()
+        for artist in [*a.lines, *a.collections, *a.texts, *a.patches, *a.images, *a.artists, *a.tables]:
+            artist.remove()
+        a.set_xscale("linear")
+        a.set_yscale("linear")
+        a.relim()
+        a.set_xlim(0.0, 1.0)
+        a.set_ylim(0.0, 1.0)
+        a.set_autoscale_on(True)
+        a.set_prop_cycle(None)
+    for legend in list(p.figure.legends):
+        legend.remove()
+
+
+def _new_panels(size: tuple[float, float], rows: int, cols: int, margins: Margins, sharex: bool | str) -> Panels:
+    figure = Figure(figsize=size)
+    axes = figure.subplots(rows, cols, squeeze=False, sharex=sharex, gridspec_kw=grid_params(size, rows, cols, margins))
+    for a in axes.flat:
+        a.tick_params(labelsize=SMALL_PT)
+    return Panels(figure, axes, PRINT, True)
 
 
 def _describe(ax: Any) -> str:
@@ -266,14 +367,28 @@ def time_axis(t: np.ndarray, scale: str, *, until: float | None = None) -> TimeA
     return TimeAxis(np.flatnonzero(keep), t[keep], False, "time (s)")
 
 
-def apply_time_axis(ax: Axes, axis: TimeAxis, style: Style, *, label: bool = True) -> None:
-    """Scale (log or linear), limits and label of `ax`'s x axis."""
-    if axis.log:
-        ax.set_xscale("symlog", linthresh=LOG_FROM_S, linscale=0.5)
-        ax.xaxis.set_major_formatter(FormatStrFormatter("%g"))  # 0.01, 0.1, 1: plain text, not mathtext
-    else:  # 0, 5, 10, 15, 20 rather than 0, 2.5, ..., 20: readable at a column's width, fewer labels to render
+def set_symlog(ax: Axes, which: str, linthresh: float, linscale: float) -> None:
+    """Make `ax`'s x or y axis (`which`) "symlog", its tick labels plain text ("%g": 10, 1, 0.01, not
+    mathtext) and without minor ticks (symlog's default minor ticks fall on the major ones, where they
+    are not drawn: computing them cost ~3 % of a figure's rendering, for nothing)."""
+    axis = ax.xaxis if which == "x" else ax.yaxis
+    (ax.set_xscale if which == "x" else ax.set_yscale)("symlog", linthresh=linthresh, linscale=linscale)
+    axis.set_major_formatter(FormatStrFormatter("%g"))
+    axis.set_minor_locator(NullLocator())
+
+
+def apply_time_axis(ax: Axes, axis: TimeAxis, style: Style, *, label: bool = True, scale: bool = True) -> None:
+    """Scale (log or linear), limits and label of `ax`'s x axis.
+
+    Args:
+        label: Write the axis label. scale: Set the scale and limits (``False`` for a panel sharing its
+            x axis with one already set: they are shared, and each setting is done on every sharer).
+    """
+    if scale and axis.log:
+        set_symlog(ax, "x", LOG_FROM_S, 0.5)
+    elif scale:  # 0, 5, 10, 15, 20 rather than 0, 2.5, ..., 20: readable at a column's width, fewer labels to render
         ax.xaxis.set_major_locator(MaxNLocator(nbins=5, steps=[1, 2, 5, 10]))
-    if axis.x.size > 1:
+    if scale and axis.x.size > 1:
         ax.set_xlim(axis.x[0], axis.x[-1])
     if label:
         ax.set_xlabel(axis.label, **style.fonts())

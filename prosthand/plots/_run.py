@@ -12,12 +12,12 @@ from typing import Any
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
-from matplotlib.ticker import FormatStrFormatter
 
 from ..errors import InputError
 from ..simulation import ERROR_BOUND_DEG, SimulationResult
-from ._figure import (DPI_RANGE, TIME_SCALES, Margins, Panels, TimeAxis, apply_time_axis, check_choice, check_number,
-                      check_result, envelope, figure_format, finish, key, panels, save_figure, time_axis)
+from ._figure import (DPI_RANGE, TIME_SCALES, FigureReuse, Margins, Panels, TimeAxis, apply_time_axis, check_choice,
+                      check_number, check_result, envelope, figure_format, finish, key, panels, save_figure, set_symlog,
+                      time_axis)
 from ._limits import Excursion, JointLimits, angle_excursions, resolve_limits, torque_excursions
 from .._workers import Batch, start_jobs
 
@@ -28,8 +28,9 @@ _ZERO_TRUE = 1e-12  # |true| at most this times the largest |true|: a parameter 
 _FIRST_SECOND = 1.0  # s: the transient panel of the error plot
 _KIND_COLUMNS = 6  # entries per row of the estimates' legend
 # Build and render to PNG of plot_all's figures, s (benchmarks/bench_plots.py, paper's hand, 2 cores): an errors or
-# angles figure (one digit), and per panel of the torques (one per digit) and estimates (per digit, and "true = 0")
-RENDER_COST_S = {"errors": 0.13, "angles": 0.15, "torques": 0.095, "estimates": 0.09}
+# angles figure (one digit: the mean of a process's first, 0.12 or 0.14, and those drawn again on it, 0.09 or 0.11),
+# and per panel of the torques (one per digit) and estimates (per digit, and "true = 0")
+RENDER_COST_S = {"errors": 0.10, "angles": 0.12, "torques": 0.085, "estimates": 0.08}
 
 
 def _digits(result: SimulationResult, digit: str | None) -> list[str]:
@@ -144,9 +145,9 @@ def plot_errors(result: SimulationResult, digit: str | None = None, path: PathAr
             if split and col == 1:
                 a.set_ylim(-zoom, zoom)
             elif symlog:
-                a.set_yscale("symlog", linthresh=ERROR_BOUND_DEG, linscale=1.0)
-                a.yaxis.set_major_formatter(FormatStrFormatter("%g"))  # 10, 1, 0: plain text, not mathtext
-            apply_time_axis(a, axis, p.style, label=row == len(digits) - 1 or not p.created)
+                set_symlog(a, "y", ERROR_BOUND_DEG, 1.0)
+            apply_time_axis(a, axis, p.style, label=row == len(digits) - 1 or not p.created,
+                            scale=row == 0 or not p.created)
             a.grid(alpha=0.3, lw=0.5)
         p.axes[row, 0].set_ylabel(f"{name}\nerror (deg)", **p.style.fonts())
         key(p.axes[row, 0], p.style)
@@ -201,7 +202,8 @@ def plot_angles(result: SimulationResult, digit: str | None = None, path: PathAr
         notes = [] if resolved is None else _draw_angle_limits(a, axis, result, resolved, name, colours, decimate)
         a.plot([], [], color="0.3", lw=2.8, alpha=0.3, label="desired")
         a.set_ylabel(f"{name}\nangle (deg)", **p.style.fonts())
-        apply_time_axis(a, axis, p.style, label=row == len(digits) - 1 or not p.created)
+        apply_time_axis(a, axis, p.style, label=row == len(digits) - 1 or not p.created,
+                        scale=row == 0 or not p.created)
         a.grid(alpha=0.3, lw=0.5)
         key(a, p.style, notes=notes)
     _title(p, title, "Joint angles; thick, light: desired" + ("; dotted: limits" if resolved is not None else ""))
@@ -263,7 +265,8 @@ def plot_torques(result: SimulationResult, digit: str | None = None, path: PathA
             colours[result.joint_names[i]] = line.get_color()
         notes = [] if resolved is None else _draw_effort_limits(a, axis, result, resolved, name, colours, decimate)
         a.set_ylabel(f"{name}\n(N m)", **p.style.fonts())
-        apply_time_axis(a, axis, p.style, label=row == len(digits) - 1 or not p.created)
+        apply_time_axis(a, axis, p.style, label=row == len(digits) - 1 or not p.created,
+                        scale=row == 0 or not p.created)
         a.grid(alpha=0.3, lw=0.5)
         key(a, p.style, notes=notes)
     _title(p, title, f"Joint torques ({_controller(result)})" + ("; dotted: effort limits" if resolved else ""))
@@ -340,14 +343,14 @@ def plot_estimates(result: SimulationResult, estimates: tuple[list[str], np.ndar
                       label=kind)
             a.axhline(1.0, color="0.45", lw=0.7, ls="--", zorder=1.5)
             # linear within +-2 (where a converging estimate is), logarithmic beyond (a ratio of 100 shows too)
-            a.set_yscale("symlog", linthresh=2.0, linscale=1.5)
-            a.yaxis.set_major_formatter(FormatStrFormatter("%g"))
+            set_symlog(a, "y", 2.0, 1.5)
             a.set_ylabel(f"{label}\nestimate / true", **p.style.fonts())
         else:
             unit = _draw_zero_true(a, axis, names, history, members, result, decimate)
             a.set_ylabel(f"{label}\nestimate ({unit})", **p.style.fonts())
             key(a, p.style)
-        apply_time_axis(a, axis, p.style, label=row == len(rows) - 1 or not p.created)
+        apply_time_axis(a, axis, p.style, label=row == len(rows) - 1 or not p.created,
+                        scale=row == 0 or not p.created)
         a.grid(alpha=0.3, lw=0.5)
     _kind_legend(p, [a for a, (_, _, as_ratio) in zip(p.axes[:, 0], rows) if as_ratio], kinds)
     _title(p, title, f"Parameter estimates ({_controller(result)})")
@@ -556,18 +559,23 @@ def plot_all_jobs(result: SimulationResult, folder: str | os.PathLike[str],
     if dpi is not None:
         check_number("dpi", dpi, DPI_RANGE)
     cost = RENDER_COST_S
-    jobs: list[tuple[str, Callable[[], Figure], float]] = []  # file, figure, cost (s)
+    # file, figure, cost (s), the figures kept for the next one of their kind (one digit each: same layout)
+    jobs: list[tuple[str, Callable[[], Figure], float, FigureReuse | None]] = []
+    per_digit = {"errors": FigureReuse(), "angles": FigureReuse()}
     for name in result.digits:
-        jobs.append((f"errors_{name}.png", lambda name=name: plot_errors(result, name), cost["errors"]))
+        jobs.append((f"errors_{name}.png", lambda name=name: plot_errors(result, name), cost["errors"],
+                     per_digit["errors"]))
         jobs.append((f"angles_{name}.png", lambda name=name: plot_angles(result, name, limits=resolved),
-                     cost["angles"]))
-    jobs.append(("torques.png", lambda: plot_torques(result, limits=resolved), cost["torques"] * len(result.digits)))
+                     cost["angles"], per_digit["angles"]))
+    jobs.append(("torques.png", lambda: plot_torques(result, limits=resolved), cost["torques"] * len(result.digits),
+                 None))
     if estimates is not None:
         jobs.append(("estimates.png", lambda: plot_estimates(result, estimates),
-                     cost["estimates"] * (len(result.digits) + 1)))
-    targets = [figure_format(Path(folder) / file)[0] for file, _, _ in jobs]
-    return ([lambda draw=draw, target=target: save_figure(draw(), target, dpi=dpi)
-             for (_, draw, _), target in zip(jobs, targets)], [cost for _, _, cost in jobs], targets)
+                     cost["estimates"] * (len(result.digits) + 1), None))
+    targets = [figure_format(Path(folder) / file)[0] for file, _, _, _ in jobs]
+    return ([(lambda draw=draw, target=target: save_figure(draw(), target, dpi=dpi)) if reuse is None else
+             (lambda draw=draw, target=target, reuse=reuse: reuse.render(draw, target, dpi))
+             for (_, draw, _, reuse), target in zip(jobs, targets)], [cost for _, _, cost, _ in jobs], targets)
 
 
 def warm_up() -> None:
