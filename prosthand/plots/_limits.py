@@ -60,8 +60,9 @@ class JointLimits:
         if not isinstance(hand, Hand):
             raise InputError("hand", f"expected a prosthand Hand (prosthand.load_hand()), got {type(hand).__name__}",
                              hand)
-        return cls(tuple(hand.joint_names), np.asarray(hand.lower, float), np.asarray(hand.upper, float),
-                   np.asarray(hand.effort, float), np.array([k == "revolute" for k in hand.joint_types]))
+        from ..outputs import limit_fields
+
+        return cls(*limit_fields(hand))
 
     def for_joints(self, names: list[str]) -> "JointLimits":
         """These limits in the order of `names` (a result's ``joint_names``).
