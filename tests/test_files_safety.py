@@ -412,7 +412,9 @@ def test_closed_pipe_and_full_disk_are_one_line_or_silent():
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "No space left on device" in proc.stderr
 
 
-_STARTED = ("import sys; sys.stderr.write('started\\n'); sys.stderr.flush(); "
+# "started" once the package's own __init__ (its exceptions: a millisecond) is imported: the console script's
+# entry point is a module of the package, so that import precedes any handling; the entry point's covers the rest.
+_STARTED = ("import sys, prosthand; sys.stderr.write('started\\n'); sys.stderr.flush(); "
             "sys.argv = ['prosthand', 'simulate', '--no-files', '--quiet']; "
             "from prosthand._entry import main; sys.exit(main())")
 

@@ -237,3 +237,46 @@ def test_ctrl_c_during_the_simulation_exits_130_with_no_helper_left(tmp_path):
     assert run.returncode == 130, err
     assert "interrupted" in err
     assert _until(lambda: not any(_alive(pid) for pid in helpers), 5)
+
+
+@needs_fork
+def test_ctrl_c_whose_interrupt_leaves_code_run_from_a_string_still_exits_130(tmp_path):
+    """The start-up after the fork creates dataclasses and namedtuples (lazy imports), whose methods exec() runs
+    from a string: a Ctrl-C landing there must still end as 130 with one line and no helper left. (CPython marks
+    a process whose plain KeyboardInterrupt left such code as stopped by an unhandled Ctrl-C, even when it is
+    handled later, and `python -m` then exits by SIGINT: status -2, the rare failure of the test above.)
+
+    The Ctrl-C is raised, by the real signal machinery, inside code exec() runs from a string, just after the
+    helper was forked (sitecustomize, imported by the interpreter before prosthand runs, wraps the hand's loading).
+    """
+    site, seen = tmp_path / "site", tmp_path / "children"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(textwrap.dedent(f"""
+        import os
+        from pathlib import Path
+        import prosthand.cli.simulate as simulate
+
+        load_hand = simulate.load_hand
+
+        def interrupted(*args, **kwargs):  # the plot helper is forked by now
+            stats = []
+            for p in Path("/proc").glob("[0-9]*/stat"):
+                try:
+                    stats.append(p.read_text())
+                except OSError:  # a process that ended meanwhile
+                    pass
+            mine = [s.split()[0] for s in stats if s.rsplit(")", 1)[1].split()[1] == str(os.getpid())]
+            Path({str(seen)!r}).write_text(" ".join(mine))
+            exec("import signal; signal.raise_signal(signal.SIGINT)")  # the interrupt leaves exec'd code
+            return load_hand(*args, **kwargs)
+
+        simulate.load_hand = interrupted
+    """))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(site), os.environ.get("PYTHONPATH")]))}
+    run = subprocess.run([sys.executable, "-m", "prosthand", "simulate", "--out", str(tmp_path / "out"), "--quiet",
+                          "--duration", "0.2"], env=env, capture_output=True, text=True, timeout=120)
+    helpers = {int(pid) for pid in seen.read_text().split()}  # the Ctrl-C was raised, after the fork
+    assert helpers
+    assert run.returncode == 130, run.stderr
+    assert run.stderr == "prosthand simulate: interrupted\n"
+    assert _until(lambda: not any(_alive(pid) for pid in helpers), 5)

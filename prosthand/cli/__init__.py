@@ -10,7 +10,8 @@ one line on stderr, never a traceback:
 - the standard output unwritable (a full disk): one line, status 2;
 - Ctrl-C (SIGINT): status 130; SIGTERM: status 143. Both unwind the program, so that no
   temporary file is left and an output folder's record says "interrupted" (a second signal
-  while it unwinds is noted, not raised again);
+  while it unwinds is noted, not raised again). SIGINT raises :class:`Interrupted`, a
+  ``KeyboardInterrupt`` of its own class, wherever it lands (see there why not the base class);
 - anything else (a bug in prosthand, out of memory): one line naming the exception, status 1;
   ``PROSTHAND_DEBUG=1`` shows the traceback.
 
@@ -35,6 +36,20 @@ from ..errors import ProsthandError
 _SUBCOMMANDS = ("info", "crosscheck", "simulate", "scene", "compare", "config", "models", "identify", "sweep", "grasp")
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 _INTEGER = re.compile(r"[+-]?\d+")
+
+
+class Interrupted(KeyboardInterrupt):
+    """Raised in the main thread by SIGINT while :func:`main` runs: a ``KeyboardInterrupt`` (whatever handles
+    one handles it) of a class of its own.
+
+    Not ``KeyboardInterrupt`` itself: CPython (3.8 on) marks the process as "ended by an unhandled Ctrl-C"
+    when an exception of exactly that class leaves code that ``exec`` or ``eval`` runs from a string (the
+    methods a dataclass or a namedtuple generates, dozens of them during the imports of a command's
+    start-up), even when a caller then handles it. Under ``python -m prosthand`` the interpreter then kills
+    itself by SIGINT as it exits (status -2 to its parent, after our one line) instead of exiting with the
+    130 that :func:`main` returned, unless a later ``exec`` of a string happened to clear the mark. The mark
+    tests the exact class: a subclass never sets it.
+    """
 
 
 class Terminated(BaseException):
@@ -171,7 +186,8 @@ _stop: dict[str, int | None] = {"signal": None}  # the first SIGINT or SIGTERM w
 
 
 def _handle_signals():
-    """While :func:`main` runs: SIGINT raises ``KeyboardInterrupt`` and SIGTERM :class:`Terminated`, once.
+    """While :func:`main` runs: SIGINT raises :class:`Interrupted` (a ``KeyboardInterrupt``) and SIGTERM
+    :class:`Terminated`, once.
 
     A second signal while the program unwinds only notes itself (it must not cut the clean-up of
     the first short). The signal is also remembered, so that :func:`check_stop` at the command's
@@ -210,7 +226,7 @@ def _on_signal(signum, frame) -> None:
 
 
 def _raise_stop(signum: int) -> None:
-    raise KeyboardInterrupt() if signum == signal.SIGINT else Terminated()
+    raise Interrupted() if signum == signal.SIGINT else Terminated()
 
 
 def check_stop() -> None:
