@@ -94,8 +94,9 @@ def _toy(tmp_path: Path):
 
 
 def _marker(tmp_path: Path):
-    def warm():
-        (tmp_path / "helper.pid").write_text(str(os.getpid()))
+    def warm():  # written whole, then renamed: a reader never sees it empty
+        (tmp_path / "helper.pid.tmp").write_text(str(os.getpid()))
+        os.replace(tmp_path / "helper.pid.tmp", tmp_path / "helper.pid")
     return warm
 
 
@@ -200,8 +201,9 @@ def test_a_parent_killed_outright_leaves_no_waiting_helper(tmp_path):
         import os, time
         from pathlib import Path
         from prosthand._workers import Standby
-        def warm():
-            Path({str(tmp_path / 'helper.pid')!r}).write_text(str(os.getpid()))
+        def warm():  # written whole, then renamed: never read empty
+            Path({str(tmp_path / 'helper.tmp')!r}).write_text(str(os.getpid()))
+            os.replace({str(tmp_path / 'helper.tmp')!r}, {str(tmp_path / 'helper.pid')!r})
         standby = Standby(2, lambda payload: ([], [], None), warm=warm)
         time.sleep(600)
     """)
