@@ -3,17 +3,48 @@
 ``prosthand`` (and ``python -m prosthand``) call :func:`main` here, which imports the command
 line inside a ``try``, so that a Ctrl-C during the first fraction of a second (while numpy and
 Pinocchio load) prints one line, like one later, instead of a traceback.
+
+A finished command then ends the process at once (:func:`_end`): the standard streams flushed and
+the exit handlers run, as at any exit, but without the interpreter's teardown of every module,
+which takes ~0.2 s after a run (numpy's, SciPy's, meshcat's and Pinocchio's modules unloaded one
+by one) and changes nothing: every output file is complete and closed, every helper process reaped,
+before the command returns.
 """
 
 import sys
 
 
 def main() -> int:
-    """Run ``prosthand`` with ``sys.argv``; returns the exit status (130 after Ctrl-C)."""
+    """Run ``prosthand`` with ``sys.argv``; returns the exit status (130 after Ctrl-C), or ends the process
+    with it (see the module docstring)."""
     try:
         from .cli import main as run
 
-        return run()
+        status = run()
     except KeyboardInterrupt:  # during the imports, or one that escaped main's own handling
         print("prosthand: interrupted", file=sys.stderr)
-        return 130
+        status = 130
+    return _end(status)
+
+
+def _end(status: int) -> int:
+    """End the process with `status` now, as the interpreter would at exit minus its teardown; or return
+    `status` (the interpreter's own exit then) when that is not safe: another thread still running (the
+    interpreter joins it first) or a standard stream that cannot be flushed (its own exit reports that)."""
+    import atexit
+    import os
+    import threading
+
+    if threading.active_count() > 1:
+        return status
+    try:
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:
+                stream.flush()
+    except (OSError, ValueError):
+        return status
+    run_exit_handlers = getattr(atexit, "_run_exitfuncs", None)
+    if run_exit_handlers is None:  # not CPython: its own exit
+        return status
+    run_exit_handlers()
+    os._exit(status)

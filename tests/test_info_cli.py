@@ -123,3 +123,23 @@ def test_allegro_needs_the_lenient_option():
     breaking = sum(c > a + b for a, b, c in moments)
     assert breaking > 0 and sum("triangle inequality" in w for w in warnings) == breaking
     assert json.loads(accepted.stdout)["nq"] == 16
+
+
+def test_a_finished_command_still_runs_the_exit_handlers_and_flushes_its_output(tmp_path):
+    """The entry point ends the process without the interpreter's teardown (prosthand._entry._end): what an exit
+    owes is still done: the atexit handlers run (one registered by a sitecustomize writes a file) and the whole
+    JSON reaches a pipe (parsed here, its joints checked against the URDF's)."""
+    import os
+
+    site = tmp_path / "site"
+    site.mkdir()
+    mark = tmp_path / "atexit-ran"
+    (site / "sitecustomize.py").write_text(f"import atexit, pathlib\n"
+                                           f"atexit.register(pathlib.Path({str(mark)!r}).write_text, 'yes')\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(site), os.environ.get("PYTHONPATH")]))}
+    proc = subprocess.run([sys.executable, "-m", "prosthand", "info", "--json"], env=env, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    joints = [j.name for j in yourdfpy.URDF.load(str(Path(__file__).parents[1] / "urdf" / "prosthand.urdf"),
+                                                   load_meshes=False).robot.joints if j.type != "fixed"]
+    assert sorted(json.loads(proc.stdout)["joint_names"]) == sorted(joints) and mark.read_text() == "yes"
