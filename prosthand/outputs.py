@@ -32,8 +32,9 @@ from .model import Hand
 from .run_folder import RECORD, RunFolder
 from .simulation import ERROR_BOUND_DEG, SimulationResult
 
-__all__ = ["summary", "limit_report", "describe", "simulation_outputs", "estimate_output_bytes",
-           "write_simulation", "plot_helpers", "summary_bytes", "simulate_to_folder", "FolderRun", "SCENE_FPS", "scene_fps"]
+__all__ = ["summary", "limit_report", "describe", "simulation_outputs", "estimate_output_bytes", "start_plots",
+           "write_simulation", "plot_helpers", "limit_fields", "summary_bytes", "simulate_to_folder", "FolderRun",
+           "SCENE_FPS", "scene_fps"]
 
 SCENE_FPS = 30.0  # the animation's frame rate, lowered for long runs to stay within the scene's frame limit
 ESTIMATES_RATE = 10.0  # Hz: estimates.csv's rows (the estimates at the output rate, in full, are in results.npz)
@@ -70,8 +71,11 @@ def limit_report(plan, hand: Hand) -> list[dict[str, Any]]:
              "worst_excess": v.worst_excess, "text": str(v)} for v in plan.limit_report(hand)]
 
 
-def describe(outcome: Outcome, hand: Hand, config: SimulateConfig) -> tuple[dict[str, Any], Any]:
+def describe(outcome: Outcome, hand: Hand, config: SimulateConfig, *, estimates=None) -> tuple[dict[str, Any], Any]:
     """The summary of a finished run (with the plan's limit report) and its identifiable estimates.
+
+    Args:
+        estimates: :func:`~prosthand.experiment.identifiable_estimates` of the run, when computed already.
 
     Returns:
         (info, estimates): the JSON summary (:func:`summary` plus ``plan_limit_violations``) and
@@ -81,7 +85,7 @@ def describe(outcome: Outcome, hand: Hand, config: SimulateConfig) -> tuple[dict
     model = config.model if config.controller == "computed-torque" else None
     info = summary(outcome.result, outcome.scenario, config.controller, params, model)
     info["plan_limit_violations"] = limit_report(outcome.plan, hand)
-    return info, identifiable_estimates(outcome.result, hand)
+    return info, identifiable_estimates(outcome.result, hand) if estimates is None else estimates
 
 
 def simulation_outputs(hand: Hand, config: SimulateConfig, *, scene: bool = True) -> list[str]:
@@ -126,8 +130,29 @@ def scene_fps(duration: float) -> float:
     return SCENE_FPS if duration * SCENE_FPS <= frames else frames / duration
 
 
+def start_plots(folder: RunFolder, result: SimulationResult, estimates, hand: Hand, *, scene: bool = True,
+                workers: int = 1, helpers=None):
+    """Start rendering the plots of a finished run into `folder` (what :func:`write_simulation` does first), so
+    that they are under way while this process does something else (e.g. prints the run's table).
+
+    Args:
+        As for :func:`write_simulation`.
+
+    Returns:
+        The plots under way: a context manager (leaving it before ``wait()`` stops them) to give to
+        :func:`write_simulation` (``plots=``).
+    """
+    if helpers:  # the plots, while this process writes the rest
+        return helpers.start((result, folder.folder, estimates, limit_fields(hand)))
+    from .plots import start_plot_all
+
+    with_scene = scene and result.t.size > 1
+    busy = (0.17 if with_scene else 0.0) + result.t.size * 1.2e-4  # s (bench_plots.py): scene, data (0.12 ms a row)
+    return start_plot_all(result, folder.folder, estimates, hand=hand, workers=workers, here=True, busy=busy)
+
+
 def write_simulation(folder: RunFolder, result: SimulationResult, info: dict[str, Any], estimates, hand: Hand, *,
-                     scene: bool = True, workers: int = 1, helpers=None) -> list[Path]:
+                     scene: bool = True, workers: int = 1, helpers=None, plots=None) -> list[Path]:
     """Write every output file of a finished run into `folder` (each atomically, each recorded).
 
     The results (``results.npz``, ``results.csv``, ``estimates.csv`` at :data:`ESTIMATES_RATE` Hz with
@@ -143,20 +168,16 @@ def write_simulation(folder: RunFolder, result: SimulationResult, info: dict[str
         helpers: A :class:`prosthand._workers.Standby` of :func:`plot_helpers` (forked before the
             simulation, matplotlib imported): it renders every plot while this process writes the rest
             (`workers` is then unused). ``None`` or an empty one: as `workers` says.
+        plots: The plots already under way (:func:`start_plots` with the same arguments); ``None``:
+            started here (`workers` and `helpers` as said).
 
     Returns:
         The paths written: the results, the plots, the scene.
     """
-    rows = result.t.size
-    with_scene = scene and rows > 1
-    if helpers:  # the plots, while the rest is written here
-        pending = helpers.start((result, folder.folder, estimates, limit_fields(hand)))
-    else:
-        from .plots import start_plot_all
-
-        busy = (0.17 if with_scene else 0.0) + rows * 1.2e-4  # s (bench_plots.py): the scene, the data, 0.12 ms a row
-        pending = start_plot_all(result, folder.folder, estimates, hand=hand, workers=workers, here=True, busy=busy)
-    with pending as plots:
+    with_scene = scene and result.t.size > 1
+    if plots is None:
+        plots = start_plots(folder, result, estimates, hand, scene=scene, workers=workers, helpers=helpers)
+    with plots:
         written = [folder.record(result.save(folder.path("results.npz"))),
                    folder.record(result.to_csv(folder.path("results.csv")))]
         if result.state.size:
@@ -276,10 +297,13 @@ def simulate_to_folder(hand: Hand, config: SimulateConfig = SimulateConfig(), ou
             outcome = experiment.run(progress)
         except SimulationError as exc:
             raise _save_partial(folder, exc) from None
-        info, estimates = describe(outcome, hand, config)
-        if report is not None:
-            report(info, estimates)
-        write_simulation(folder, outcome.result, info, estimates, hand, scene=scene, workers=workers, helpers=helpers)
+        estimates = identifiable_estimates(outcome.result, hand)
+        with start_plots(folder, outcome.result, estimates, hand, scene=scene, workers=workers,
+                         helpers=helpers) as plots:  # under way while the summary is made and the table printed
+            info, _ = describe(outcome, hand, config, estimates=estimates)
+            if report is not None:
+                report(info, estimates)
+            write_simulation(folder, outcome.result, info, estimates, hand, scene=scene, plots=plots)
         folder.complete(summary_bytes(info))
     return FolderRun(outcome, info, estimates, folder.files)
 
