@@ -127,19 +127,48 @@ def test_allegro_needs_the_lenient_option():
 
 def test_a_finished_command_still_runs_the_exit_handlers_and_flushes_its_output(tmp_path):
     """The entry point ends the process without the interpreter's teardown (prosthand._entry._end): what an exit
-    owes is still done: the atexit handlers run (one registered by a sitecustomize writes a file) and the whole
-    JSON reaches a pipe (parsed here, its joints checked against the URDF's)."""
+    owes is still done, with a buffered standard output (a pipe, PYTHONUNBUFFERED unset): the atexit handlers run
+    (one registered by a sitecustomize writes a file and prints a line) and all of it reaches the pipe (the JSON
+    parsed here, its joints checked against the URDF's, then the handler's line)."""
     import os
 
     site = tmp_path / "site"
     site.mkdir()
     mark = tmp_path / "atexit-ran"
     (site / "sitecustomize.py").write_text(f"import atexit, pathlib\n"
+                                           f"atexit.register(print, 'printed at exit')\n"
                                            f"atexit.register(pathlib.Path({str(mark)!r}).write_text, 'yes')\n")
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(site), os.environ.get("PYTHONPATH")]))}
+    env = {key: value for key, value in os.environ.items() if key != "PYTHONUNBUFFERED"}
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(site), os.environ.get("PYTHONPATH")]))
     proc = subprocess.run([sys.executable, "-m", "prosthand", "info", "--json"], env=env, capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    document, end = json.JSONDecoder().raw_decode(proc.stdout)
     joints = [j.name for j in yourdfpy.URDF.load(str(Path(__file__).parents[1] / "urdf" / "prosthand.urdf"),
                                                    load_meshes=False).robot.joints if j.type != "fixed"]
-    assert sorted(json.loads(proc.stdout)["joint_names"]) == sorted(joints) and mark.read_text() == "yes"
+    assert sorted(document["joint_names"]) == sorted(joints) and mark.read_text() == "yes"
+    assert proc.stdout[end:].strip() == "printed at exit"
+
+
+def test_the_command_run_from_another_program_or_a_profiler_returns_to_it(tmp_path):
+    """Only a process that is prosthand's own program ends at once: run by runpy from a script, the command
+    returns its status to the script, and under cProfile the profile is written after it."""
+    script = ("import runpy, sys\nsys.argv = ['prosthand', 'info', '--json']\n"
+              "try:\n    runpy.run_module('prosthand', run_name='__main__')\n"
+              "except SystemExit as stop:\n    print('caller continues', stop.code)\n")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stdout.rstrip().endswith("caller continues 0"), proc.stderr
+    profile = tmp_path / "prof.out"
+    proc = subprocess.run([sys.executable, "-m", "cProfile", "-o", str(profile), "-m", "prosthand", "info", "--json"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and json.loads(proc.stdout)["joint_names"], proc.stderr
+    import pstats
+
+    assert pstats.Stats(str(profile)).total_calls > 0
+
+
+def test_a_closed_standard_output_is_not_an_error():
+    """`prosthand info >&-`: nothing to print to; the command still succeeds, with nothing on stderr."""
+    proc = subprocess.run(f"{sys.executable} -m prosthand info >&-", shell=True, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
