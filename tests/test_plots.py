@@ -366,3 +366,35 @@ def test_a_busy_caller_takes_a_smaller_share(tmp_path):
         assert len(here) == 2 and [done[k] for k in here] == here  # 2 + 2 busy here against 4 in the helper
     else:
         assert here == list(range(6))
+
+
+def test_pngs_rendered_by_several_threads_leave_matplotlib_settings_as_they_were():
+    """render_figure's PNG setting (text hinting) is local to each render, also when threads render at once:
+    the setting after 3 threads x 15 PNGs is the one before, and every PNG equals one rendered alone."""
+    import threading
+
+    import matplotlib
+
+    from prosthand.plots._figure import render_figure
+
+    def figure() -> Figure:
+        fig = Figure(figsize=(1.5, 1.0))
+        axes = fig.add_subplot()
+        axes.plot([0.0, 1.0], [1.0, 0.0], label="line")
+        axes.set_title("t")
+        return fig
+
+    before = matplotlib.rcParams["text.hinting"]
+    alone = render_figure(figure(), "png")
+    seen: list[bytes] = []
+
+    def work() -> None:
+        for _ in range(15):
+            seen.append(render_figure(figure(), "png"))
+
+    threads = [threading.Thread(target=work) for _ in range(3)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert matplotlib.rcParams["text.hinting"] == before and len(seen) == 45 and set(seen) == {alone}

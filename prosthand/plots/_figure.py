@@ -3,7 +3,8 @@
 Nothing here changes matplotlib's global state: figures are bare :class:`matplotlib.figure.Figure`
 objects (no pyplot, no backend switch, no ``rcParams`` change; font sizes are set on each artist).
 Only while a PNG is rendered is one setting different (:data:`PNG_TEXT`, in ``matplotlib.rc_context``,
-restored on the way out, also on an error).
+restored on the way out, also on an error; one PNG at a time across threads, so that none restores what
+another changed; a thread of the user's rendering meanwhile would see the setting).
 """
 
 from __future__ import annotations
@@ -162,10 +163,13 @@ def render_figure(figure: Figure, fmt: str, dpi: float = PNG_DPI) -> bytes:
     if fmt != "png":
         figure.savefig(buffer, format=fmt, dpi=dpi, metadata=FORMATS[fmt])
         return buffer.getvalue()
-    with rc_context(PNG_TEXT):
+    with _PNG_RENDERING, rc_context(PNG_TEXT):  # one at a time: each restores the rcParams it found
         figure.savefig(buffer, format=fmt, dpi=dpi, metadata=FORMATS[fmt],
                        pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
     return buffer.getvalue()
+
+
+_PNG_RENDERING = threading.Lock()  # render_figure's PNGs, across threads (rc_context saves and restores all rcParams)
 
 
 def root_figure(ax: Axes) -> Figure:
