@@ -122,6 +122,8 @@ def natural_number(text: str) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``prosthand`` console script; returns the exit status."""
     command = "prosthand"
+    if sys.stdout is None:  # started with its standard output closed (`>&-`): what it prints goes nowhere
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - for the rest of the process
     restore = _handle_signals()
     try:
         parser = build_parser()
