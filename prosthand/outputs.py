@@ -22,18 +22,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ._arrays import jsonable
 from .config import SimulateConfig
 from .errors import SimulationError
 from .experiment import Outcome, assemble, identifiable_estimates
 from .model import Hand
+from .model.hand import limit_fields
 from .run_folder import RECORD, RunFolder
 from .simulation import ERROR_BOUND_DEG, SimulationResult
 
 __all__ = ["summary", "limit_report", "describe", "simulation_outputs", "estimate_output_bytes", "start_plots",
-           "write_simulation", "plot_helpers", "limit_fields", "summary_bytes", "simulate_to_folder", "FolderRun",
+           "write_simulation", "plot_helpers", "summary_bytes", "simulate_to_folder", "FolderRun",
            "SCENE_FPS", "scene_fps"]
 
 SCENE_FPS = 30.0  # the animation's frame rate, lowered for long runs to stay within the scene's frame limit
@@ -213,13 +212,6 @@ def plot_helpers(workers: int = 2):
 
     wanted = workers >= 2 and os.environ.get("PROSTHAND_PREFORK", "1") != "0"
     return Standby(workers if wanted else 0, _plot_jobs, warm=_warm_plots)
-
-
-def limit_fields(hand: Hand) -> tuple:
-    """The fields of :class:`prosthand.plots.JointLimits` for `hand` (names, lower, upper, effort, revolute), read
-    without importing the plots (matplotlib): what a plot helper is sent with the result."""
-    return (tuple(hand.joint_names), np.asarray(hand.lower, float), np.asarray(hand.upper, float),
-            np.asarray(hand.effort, float), np.array([kind == "revolute" for kind in hand.joint_types]))
 
 
 def _plot_jobs(payload) -> tuple[list, list[float], list[Path]]:

@@ -92,6 +92,13 @@ _FRAME_PREFERENCE = (pin.FrameType.BODY, pin.FrameType.JOINT, pin.FrameType.FIXE
 _LISTED = 8  # names listed in a message before "..."
 
 
+def limit_fields(hand: "Hand") -> tuple:
+    """The fields of :class:`prosthand.plots.JointLimits` for `hand` (names, lower, upper, effort, revolute), read
+    without importing the plots (matplotlib): what a plot helper is sent with the result."""
+    return (tuple(hand.joint_names), np.asarray(hand.lower, float), np.asarray(hand.upper, float),
+            np.asarray(hand.effort, float), np.array([kind == "revolute" for kind in hand.joint_types]))
+
+
 def _listing(names) -> str:
     names = list(names)
     shown = ", ".join(f"'{n}'" for n in names[:_LISTED])

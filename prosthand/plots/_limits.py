@@ -56,12 +56,11 @@ class JointLimits:
             InputError: `hand` is not a Hand.
         """
         from ..model import Hand
+        from ..model.hand import limit_fields
 
         if not isinstance(hand, Hand):
             raise InputError("hand", f"expected a prosthand Hand (prosthand.load_hand()), got {type(hand).__name__}",
                              hand)
-        from ..outputs import limit_fields
-
         return cls(*limit_fields(hand))
 
     def for_joints(self, names: list[str]) -> "JointLimits":
